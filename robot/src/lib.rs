@@ -1,0 +1,1 @@
+//! The real robot for qualnav.

@@ -1,0 +1,1 @@
+//! Scene descriptions for the qualnav simulator.

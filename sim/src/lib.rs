@@ -1,0 +1,1 @@
+//! The qualnav simulator.

@@ -1,0 +1,29 @@
+//! `qualnav` — the command-line front end of the testbed.
+//!
+//! Each subcommand lives in its own module (`src/<name>.rs`) exposing an `Args` struct
+//! (clap) and `run(args) -> anyhow::Result<()>`; this file only dispatches.
+
+use clap::{Parser, Subcommand};
+
+// --- subcommand modules (one line each) ---
+
+/// Teach-and-replay qualitative visual navigation (Chen & Birchfield, ICRA 2006).
+#[derive(Parser)]
+#[command(name = "qualnav", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    // --- subcommands (one variant each) ---
+}
+
+fn main() -> anyhow::Result<()> {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
+    let cli = Cli::parse();
+    match cli.command {
+        // --- dispatch (one arm each) ---
+    }
+}
