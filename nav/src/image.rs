@@ -85,3 +85,234 @@ impl GrayImage {
         (x < self.width && y < self.height).then(|| self.pixels[y * self.width + x])
     }
 }
+
+/// A single-channel `f32` image, row-major, origin top-left: the working buffer of the
+/// tracker (intensities keep the 0..255 scale of [`GrayImage`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FloatImage {
+    width: usize,
+    height: usize,
+    data: Vec<f32>,
+}
+
+impl FloatImage {
+    /// Wraps row-major values; `data.len()` must be `width * height`.
+    pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self, ImageError> {
+        if width == 0 || height == 0 {
+            return Err(ImageError::Empty { width, height });
+        }
+        let expected = width * height;
+        if data.len() != expected {
+            return Err(ImageError::WrongLength {
+                width,
+                height,
+                expected,
+                actual: data.len(),
+            });
+        }
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
+    }
+
+    /// Converts an 8-bit image (0..255 kept as is).
+    pub fn from_gray(image: &GrayImage) -> Self {
+        Self {
+            width: image.width(),
+            height: image.height(),
+            data: image.pixels().iter().map(|&p| f32::from(p)).collect(),
+        }
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Row-major values.
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
+
+    /// The value at (x, y), or `None` outside the image.
+    pub fn get(&self, x: usize, y: usize) -> Option<f32> {
+        (x < self.width && y < self.height).then(|| self.data[y * self.width + x])
+    }
+
+    /// Bilinear interpolation at the subpixel position (x, y) (pixel centres at integer
+    /// coordinates); `None` outside `[0, width−1] × [0, height−1]` or for non-finite input.
+    pub fn bilinear(&self, x: f32, y: f32) -> Option<f32> {
+        let max_x = (self.width - 1) as f32;
+        let max_y = (self.height - 1) as f32;
+        // `!(a >= b)` is also true for NaN.
+        if !(x >= 0.0 && y >= 0.0 && x <= max_x && y <= max_y) {
+            return None;
+        }
+        let x0 = (x.floor() as usize).min(self.width.saturating_sub(2));
+        let y0 = (y.floor() as usize).min(self.height.saturating_sub(2));
+        let ax = x - x0 as f32;
+        let ay = y - y0 as f32;
+        let x1 = (x0 + 1).min(self.width - 1);
+        let y1 = (y0 + 1).min(self.height - 1);
+        let w = self.width;
+        let d = &self.data;
+        let top = d[y0 * w + x0] * (1.0 - ax) + d[y0 * w + x1] * ax;
+        let bottom = d[y1 * w + x0] * (1.0 - ax) + d[y1 * w + x1] * ax;
+        Some(top * (1.0 - ay) + bottom * ay)
+    }
+
+    /// Central-difference gradients (∂/∂x, ∂/∂y) in intensity per pixel; one-sided at the
+    /// image border.
+    pub fn gradients(&self) -> (FloatImage, FloatImage) {
+        let (w, h) = (self.width, self.height);
+        let d = &self.data;
+        let mut gx = vec![0.0f32; w * h];
+        let mut gy = vec![0.0f32; w * h];
+        if w > 1 {
+            for y in 0..h {
+                let row = &d[y * w..(y + 1) * w];
+                let out = &mut gx[y * w..(y + 1) * w];
+                out[0] = row[1] - row[0];
+                out[w - 1] = row[w - 1] - row[w - 2];
+                for x in 1..w - 1 {
+                    out[x] = 0.5 * (row[x + 1] - row[x - 1]);
+                }
+            }
+        }
+        if h > 1 {
+            for y in 0..h {
+                let (up, down, scale) = if y == 0 {
+                    (0, 1, 1.0)
+                } else if y == h - 1 {
+                    (h - 2, h - 1, 1.0)
+                } else {
+                    (y - 1, y + 1, 0.5)
+                };
+                let out = &mut gy[y * w..(y + 1) * w];
+                let (a, b) = (&d[up * w..(up + 1) * w], &d[down * w..(down + 1) * w]);
+                for x in 0..w {
+                    out[x] = scale * (b[x] - a[x]);
+                }
+            }
+        }
+        (
+            FloatImage {
+                width: w,
+                height: h,
+                data: gx,
+            },
+            FloatImage {
+                width: w,
+                height: h,
+                data: gy,
+            },
+        )
+    }
+
+    /// Half-size image: blur with the 5-tap binomial kernel [1 4 6 4 1]/16 (separable,
+    /// mirrored border) and keep every second pixel, so pixel (i, j) of the result sits at
+    /// (2i, 2j) of `self` and coordinates scale by exactly ½ between levels.
+    pub fn downsample(&self) -> FloatImage {
+        let (w, h) = (self.width, self.height);
+        let (ow, oh) = (w.div_ceil(2), h.div_ceil(2));
+        let mirror = |i: isize, n: usize| -> usize {
+            let n = n as isize;
+            let mut i = i;
+            if n == 1 {
+                return 0;
+            }
+            while i < 0 || i >= n {
+                i = if i < 0 { -i } else { 2 * (n - 1) - i };
+            }
+            i as usize
+        };
+        // Horizontal pass on every row, only at the even columns that survive.
+        let mut horizontal = vec![0.0f32; ow * h];
+        for y in 0..h {
+            let row = &self.data[y * w..(y + 1) * w];
+            let out = &mut horizontal[y * ow..(y + 1) * ow];
+            for (ox, o) in out.iter_mut().enumerate() {
+                let x = 2 * ox;
+                *o = if x >= 2 && x + 2 < w {
+                    (row[x - 2] + row[x + 2]) * 0.0625
+                        + (row[x - 1] + row[x + 1]) * 0.25
+                        + row[x] * 0.375
+                } else {
+                    let t = |k: isize| row[mirror(x as isize + k, w)];
+                    (t(-2) + t(2)) * 0.0625 + (t(-1) + t(1)) * 0.25 + t(0) * 0.375
+                };
+            }
+        }
+        // Vertical pass, only at the even rows.
+        let mut data = vec![0.0f32; ow * oh];
+        for oy in 0..oh {
+            let y = 2 * oy as isize;
+            let r = |k: isize| {
+                let yy = mirror(y + k, h);
+                &horizontal[yy * ow..(yy + 1) * ow]
+            };
+            let (m2, m1, c, p1, p2) = (r(-2), r(-1), r(0), r(1), r(2));
+            let out = &mut data[oy * ow..(oy + 1) * ow];
+            for x in 0..ow {
+                out[x] = (m2[x] + p2[x]) * 0.0625 + (m1[x] + p1[x]) * 0.25 + c[x] * 0.375;
+            }
+        }
+        FloatImage {
+            width: ow,
+            height: oh,
+            data,
+        }
+    }
+}
+
+/// A Gaussian pyramid: level 0 is the image itself, each further level is the previous one
+/// blurred and halved ([`FloatImage::downsample`]). The coarse-to-fine tracker of §III
+/// starts at the coarsest level.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pyramid {
+    levels: Vec<FloatImage>,
+}
+
+impl Pyramid {
+    /// The smallest side a level may have; coarser levels would hold no usable window.
+    pub const MIN_LEVEL_SIDE: usize = 4;
+
+    /// Builds up to `levels` levels (at least 1; level 0 = full size). Halving stops early
+    /// once a side would drop below [`Pyramid::MIN_LEVEL_SIDE`], so [`Pyramid::levels`] may
+    /// be smaller than asked for tiny images (e.g. a 25×25 patch).
+    pub fn new(image: &GrayImage, levels: usize) -> Pyramid {
+        Self::from_float(FloatImage::from_gray(image), levels)
+    }
+
+    /// As [`Pyramid::new`], from a float image.
+    pub fn from_float(base: FloatImage, levels: usize) -> Pyramid {
+        let mut all = Vec::with_capacity(levels.max(1));
+        all.push(base);
+        while all.len() < levels {
+            let last = &all[all.len() - 1];
+            if last.width().div_ceil(2) < Self::MIN_LEVEL_SIDE
+                || last.height().div_ceil(2) < Self::MIN_LEVEL_SIDE
+            {
+                break;
+            }
+            let next = last.downsample();
+            all.push(next);
+        }
+        Pyramid { levels: all }
+    }
+
+    /// Number of levels actually built (≥ 1).
+    pub fn levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Level `i` (0 = full size). Panics if `i >= self.levels()`.
+    pub fn level(&self, i: usize) -> &FloatImage {
+        &self.levels[i]
+    }
+}

@@ -1,0 +1,169 @@
+//! The Kanade–Lucas–Tomasi feature tracker of §III: Shi–Tomasi selection
+//! ([`select_features`]) and the paper's *symmetric* pyramidal Lucas–Kanade with the
+//! per-window gain α / bias β illumination model of §III-A ([`track_features`]).
+//!
+//! The tracker is organised as in Birchfield's `klt.c`: one config struct whose fields are
+//! the tracker's knobs, select → track → (top up with `existing`). Images come in as
+//! [`Pyramid`](crate::image::Pyramid)s so a frame's pyramid is built once and used both as
+//! the `to` of one step and the `from` of the next.
+
+mod select;
+mod track;
+
+pub use select::select_features;
+pub use track::track_features;
+
+use serde::{Deserialize, Serialize};
+
+/// A position in an image: pixels, origin top-left, x right, y down.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    pub x: f32,
+    pub y: f32,
+}
+
+impl Point {
+    pub fn new(x: f32, y: f32) -> Self {
+        Self { x, y }
+    }
+
+    /// Euclidean distance to `other`, in pixels.
+    pub fn distance(self, other: Point) -> f32 {
+        ((self.x - other.x).powi(2) + (self.y - other.y).powi(2)).sqrt()
+    }
+}
+
+/// How the tracker models the brightness change between the two windows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Illumination {
+    /// Constant brightness: the plain symmetric Lucas–Kanade of §III (α = 1, β = 0).
+    Constant,
+    /// §III-A as the paper writes it: α, β solve E(I) = αE(J) + β and E(I²) = α²E(J²)
+    /// (the second equation drops the cross terms of E[(αJ + β)²]).
+    GainBiasPaper,
+    /// §III-A with an exact moment match: α = σ(I)/σ(J), β = E(I) − αE(J), i.e. αJ + β has
+    /// the mean and the standard deviation of I over the window.
+    GainBiasMoments,
+}
+
+/// The tracker's knobs. `Default` gives the values used throughout qualnav; the paper gives
+/// none of them, so they follow Birchfield's KLT (whose tracker the paper used) where it
+/// has one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct KltConfig {
+    /// Side of the square window W, pixels (odd; even values are rounded up, minimum 3).
+    /// Default 7 (KLT's 7×7).
+    pub window: usize,
+    /// Pyramid levels used by the tracker (1 = no pyramid). Default 3: with a 7×7 window
+    /// this reaches displacements of about ±15 px.
+    pub pyramid_levels: usize,
+    /// Selection threshold on the smaller eigenvalue of Z / (W·W), i.e. the mean of g gᵀ
+    /// over the window, in (intensity levels per pixel)². Default 10.
+    pub min_eigenvalue: f32,
+    /// Minimum distance between selected features (and from `existing` ones), pixels.
+    /// Default 10 (KLT's `mindist`).
+    pub min_distance_px: f32,
+    /// No feature is selected closer than this to the image edge, pixels. Never less than
+    /// the half window plus 2, so a selected feature is always trackable at level 0.
+    /// Default 8.
+    pub border_px: usize,
+    /// Maximum Newton iterations per pyramid level. Default 20.
+    pub max_iterations: usize,
+    /// Iteration stops when the update is smaller than this, pixels. Default 0.01.
+    pub min_displacement_px: f32,
+    /// A feature is lost when the mean absolute residue |I − (αJ + β)| over the final
+    /// window exceeds this, intensity levels. Default 10 (KLT's `max_residue`).
+    pub max_residue: f32,
+    /// A feature is lost when det(Z / (W·W)) falls below this, (intensity/pixel)⁴: the
+    /// window has too little texture to solve Z d = e. Default 0.01.
+    pub min_determinant: f32,
+    /// Brightness model (§III-A). Default [`Illumination::GainBiasMoments`], which tracks
+    /// better than the paper's literal equations (see `nav/tests/klt_gain_bias.rs`).
+    pub illumination: Illumination,
+}
+
+impl Default for KltConfig {
+    fn default() -> Self {
+        Self {
+            window: 7,
+            pyramid_levels: 3,
+            min_eigenvalue: 10.0,
+            min_distance_px: 10.0,
+            border_px: 8,
+            max_iterations: 20,
+            min_displacement_px: 0.01,
+            max_residue: 10.0,
+            min_determinant: 0.01,
+            illumination: Illumination::GainBiasMoments,
+        }
+    }
+}
+
+impl KltConfig {
+    /// The window side actually used: odd and at least 3.
+    pub fn effective_window(&self) -> usize {
+        (self.window.max(3)) | 1
+    }
+}
+
+/// A selected feature.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Selected {
+    pub point: Point,
+    /// The smaller eigenvalue of Z / (W·W) at the point: the feature's quality.
+    pub min_eigenvalue: f32,
+}
+
+/// Why a feature was lost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LostReason {
+    /// The window left the image (or the input position was not a finite point inside it).
+    OutOfImage,
+    /// Z is (nearly) singular: too little texture in the window.
+    SmallDeterminant,
+    /// The final residue exceeded [`KltConfig::max_residue`].
+    LargeResidue,
+    /// No convergence within [`KltConfig::max_iterations`] at the finest level.
+    NotConverged,
+}
+
+impl LostReason {
+    /// A short lower-case name (`out_of_image`, ...), e.g. for CSV output.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LostReason::OutOfImage => "out_of_image",
+            LostReason::SmallDeterminant => "small_determinant",
+            LostReason::LargeResidue => "large_residue",
+            LostReason::NotConverged => "not_converged",
+        }
+    }
+}
+
+/// Outcome of tracking one feature.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TrackStatus {
+    Tracked,
+    Lost(LostReason),
+}
+
+impl TrackStatus {
+    pub fn is_tracked(self) -> bool {
+        self == TrackStatus::Tracked
+    }
+}
+
+/// One feature's result from [`track_features`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Track {
+    /// Position in `to` (for a lost feature: the last estimate, or the initial guess).
+    pub point: Point,
+    pub status: TrackStatus,
+    /// Final gain α of the window (I ≈ αJ + β); 1 with [`Illumination::Constant`].
+    pub alpha: f32,
+    /// Final bias β, intensity levels; 0 with [`Illumination::Constant`].
+    pub beta: f32,
+    /// Mean absolute residue |I − (αJ + β)| over the final window, intensity levels
+    /// (0 when the tracker never got a full window to compare).
+    pub residue: f32,
+}

@@ -1,0 +1,332 @@
+//! Symmetric pyramidal Lucas–Kanade with the gain/bias model (§III, §III-A).
+//!
+//! For a feature at p in I and the current estimate q in J, each Newton step linearises
+//! the paper's residue Σ_W [I(x − d/2) − (αJ(x + d/2) + β)]² about the current windows:
+//! Z Δ = e with Z = Σ g gᵀ, e = Σ g [I − (αJ + β)] and g = ½ ∂[I + αJ]/∂x, the gradient of
+//! the average image. Because the remaining displacement is split symmetrically between
+//! the two images, the full step is Δ and q ← q + Δ while the window in I stays at p. The
+//! windows are sampled bilinearly at subpixel positions; the gradients are central
+//! differences of the sampled (W+2)×(W+2) patch, so no gradient images are needed. Levels
+//! run coarse to fine; at level l a position is its level-0 position / 2^l.
+
+use super::{Illumination, KltConfig, LostReason, Point, Track, TrackStatus};
+use crate::image::{FloatImage, Pyramid};
+
+/// Tracks each `points[i]` of `from` into `to`. `guesses[i]` (when given; missing entries
+/// fall back to `points[i]`) is the initial position in `to`. Uses
+/// min(`config.pyramid_levels`, `from.levels()`, `to.levels()`) levels, so a small image
+/// (e.g. a stored 25×25 patch with its pyramid) can be tracked into a full frame; a coarse
+/// level where the window does not fit in either image is skipped, only the finest level
+/// must fit. Never panics; the result has one [`Track`] per point, in order.
+pub fn track_features(
+    config: &KltConfig,
+    from: &Pyramid,
+    to: &Pyramid,
+    points: &[Point],
+    guesses: Option<&[Point]>,
+) -> Vec<Track> {
+    let n = config.effective_window();
+    let mut scratch = Scratch::new(n);
+    let levels = config
+        .pyramid_levels
+        .max(1)
+        .min(from.levels())
+        .min(to.levels());
+    points
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| {
+            let guess = guesses.and_then(|g| g.get(i)).copied().unwrap_or(p);
+            track_one(config, from, to, levels, p, guess, &mut scratch)
+        })
+        .collect()
+}
+
+/// Buffers reused across features (one allocation per `track_features` call).
+struct Scratch {
+    /// Window side W.
+    n: usize,
+    /// Sampled (W+2)² patch.
+    patch: Vec<f32>,
+    /// I over the window and its gradients at the current level.
+    i_val: Vec<f32>,
+    i_gx: Vec<f32>,
+    i_gy: Vec<f32>,
+    /// J over the window and its gradients at the current estimate.
+    j_val: Vec<f32>,
+    j_gx: Vec<f32>,
+    j_gy: Vec<f32>,
+}
+
+impl Scratch {
+    fn new(n: usize) -> Self {
+        let m = n * n;
+        Self {
+            n,
+            patch: vec![0.0; (n + 2) * (n + 2)],
+            i_val: vec![0.0; m],
+            i_gx: vec![0.0; m],
+            i_gy: vec![0.0; m],
+            j_val: vec![0.0; m],
+            j_gx: vec![0.0; m],
+            j_gy: vec![0.0; m],
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)] // the buffers are split so they can be borrowed apart
+/// Samples the window centred at (cx, cy) and its central-difference gradients into
+/// `val`, `gx`, `gy`; `false` (nothing written that matters) when the (W+2)² patch plus
+/// the bilinear neighbour does not fit inside `img`, or the centre is not finite.
+fn sample_window(
+    img: &FloatImage,
+    cx: f32,
+    cy: f32,
+    n: usize,
+    patch: &mut [f32],
+    val: &mut [f32],
+    gx: &mut [f32],
+    gy: &mut [f32],
+) -> bool {
+    if !(cx.is_finite() && cy.is_finite()) {
+        return false;
+    }
+    let ext = (n / 2 + 1) as f32; // patch half-extent: window half + 1 for the gradient
+    let (w, h) = (img.width(), img.height());
+    let fx = cx.floor();
+    let fy = cy.floor();
+    // Top-left integer sample and the last one the bilinear weights touch.
+    if fx - ext < 0.0 || fy - ext < 0.0 || fx + ext + 1.0 > (w - 1) as f32 {
+        return false;
+    }
+    if fy + ext + 1.0 > (h - 1) as f32 {
+        return false;
+    }
+    let (ax, ay) = (cx - fx, cy - fy);
+    let (w00, w01, w10, w11) = (
+        (1.0 - ax) * (1.0 - ay),
+        ax * (1.0 - ay),
+        (1.0 - ax) * ay,
+        ax * ay,
+    );
+    let s = n + 2;
+    let x0 = (fx - ext) as usize;
+    let y0 = (fy - ext) as usize;
+    let data = img.data();
+    for r in 0..s {
+        let row0 = &data[(y0 + r) * w + x0..(y0 + r) * w + x0 + s + 1];
+        let row1 = &data[(y0 + r + 1) * w + x0..(y0 + r + 1) * w + x0 + s + 1];
+        let out = &mut patch[r * s..(r + 1) * s];
+        for c in 0..s {
+            out[c] = w00 * row0[c] + w01 * row0[c + 1] + w10 * row1[c] + w11 * row1[c + 1];
+        }
+    }
+    for r in 0..n {
+        let up = &patch[r * s..(r + 1) * s];
+        let mid = &patch[(r + 1) * s..(r + 2) * s];
+        let down = &patch[(r + 2) * s..(r + 3) * s];
+        let o = r * n;
+        for c in 0..n {
+            val[o + c] = mid[c + 1];
+            gx[o + c] = 0.5 * (mid[c + 2] - mid[c]);
+            gy[o + c] = 0.5 * (down[c + 1] - up[c + 1]);
+        }
+    }
+    true
+}
+
+/// Mean and variance of a window.
+fn moments(v: &[f32]) -> (f32, f32, f32) {
+    let inv = 1.0 / v.len() as f32;
+    let mean = v.iter().sum::<f32>() * inv;
+    let var = v.iter().map(|&x| (x - mean) * (x - mean)).sum::<f32>() * inv;
+    // E(x²) = var + mean², computed from the centred sum for accuracy.
+    (mean, var, var + mean * mean)
+}
+
+/// Gain α and bias β with I ≈ αJ + β over the window (§III-A), from the moments of I and J.
+fn gain_bias(model: Illumination, i_mom: (f32, f32, f32), j_mom: (f32, f32, f32)) -> (f32, f32) {
+    let (mi, vi, sqi) = i_mom;
+    let (mj, vj, sqj) = j_mom;
+    let alpha = match model {
+        Illumination::Constant => return (1.0, 0.0),
+        // E(I²) = α² E(J²)
+        Illumination::GainBiasPaper => (sqi / sqj).sqrt(),
+        // σ(αJ + β) = σ(I)
+        Illumination::GainBiasMoments => (vi / vj).sqrt(),
+    };
+    // A flat or empty window gives no gain information: keep brightness constant rather
+    // than divide by zero (Z will then be rejected as singular anyway).
+    let alpha = if alpha.is_finite() && alpha > 0.0 {
+        alpha.clamp(1.0 / 64.0, 64.0)
+    } else {
+        1.0
+    };
+    // E(I) = α E(J) + β
+    (alpha, mi - alpha * mj)
+}
+
+enum LevelOutcome {
+    Converged,
+    NotConverged,
+    Lost(LostReason),
+}
+
+fn track_one(
+    config: &KltConfig,
+    from: &Pyramid,
+    to: &Pyramid,
+    levels: usize,
+    p: Point,
+    guess: Point,
+    s: &mut Scratch,
+) -> Track {
+    let lost = |point: Point, reason| Track {
+        point,
+        status: TrackStatus::Lost(reason),
+        alpha: 1.0,
+        beta: 0.0,
+        residue: 0.0,
+    };
+    if !(p.x.is_finite() && p.y.is_finite() && guess.x.is_finite() && guess.y.is_finite()) {
+        return lost(guess, LostReason::OutOfImage);
+    }
+    let n = s.n;
+    let model = config.illumination;
+    let min_step2 = config.min_displacement_px * config.min_displacement_px;
+    let npix = (n * n) as f32;
+    // Displacement d = q − p, carried from level to level (×2 per finer level).
+    let top_scale = (1u32 << (levels - 1)) as f32;
+    let mut dx = (guess.x - p.x) / top_scale;
+    let mut dy = (guess.y - p.y) / top_scale;
+    for level in (0..levels).rev() {
+        let scale = 1.0 / (1u32 << level) as f32;
+        let (px, py) = (p.x * scale, p.y * scale);
+        let (img_i, img_j) = (from.level(level), to.level(level));
+        let finest = level == 0;
+        let outcome = 'level: {
+            if !sample_window(
+                img_i,
+                px,
+                py,
+                n,
+                &mut s.patch,
+                &mut s.i_val,
+                &mut s.i_gx,
+                &mut s.i_gy,
+            ) {
+                break 'level LevelOutcome::Lost(LostReason::OutOfImage);
+            }
+            let i_mom = moments(&s.i_val);
+            let (start_dx, start_dy) = (dx, dy);
+            let mut outcome = LevelOutcome::NotConverged;
+            for _ in 0..config.max_iterations.max(1) {
+                if !sample_window(
+                    img_j,
+                    px + dx,
+                    py + dy,
+                    n,
+                    &mut s.patch,
+                    &mut s.j_val,
+                    &mut s.j_gx,
+                    &mut s.j_gy,
+                ) {
+                    outcome = LevelOutcome::Lost(LostReason::OutOfImage);
+                    break;
+                }
+                let (alpha, beta) = gain_bias(model, i_mom, moments(&s.j_val));
+                let (mut zxx, mut zxy, mut zyy, mut ex, mut ey) = (0.0, 0.0, 0.0, 0.0, 0.0);
+                for k in 0..n * n {
+                    // g = ½ ∂[I + αJ]/∂x, e = Σ g [I − (αJ + β)]  (§III-A)
+                    let gx = 0.5 * (s.i_gx[k] + alpha * s.j_gx[k]);
+                    let gy = 0.5 * (s.i_gy[k] + alpha * s.j_gy[k]);
+                    let diff = s.i_val[k] - (alpha * s.j_val[k] + beta);
+                    zxx += gx * gx;
+                    zxy += gx * gy;
+                    zyy += gy * gy;
+                    ex += gx * diff;
+                    ey += gy * diff;
+                }
+                let det = zxx * zyy - zxy * zxy;
+                let textured = det / (npix * npix) >= config.min_determinant; // false for NaN
+                if !textured {
+                    outcome = LevelOutcome::Lost(LostReason::SmallDeterminant);
+                    break;
+                }
+                // Closed-form 2×2 solve of Z Δ = e.
+                let step_x = (zyy * ex - zxy * ey) / det;
+                let step_y = (zxx * ey - zxy * ex) / det;
+                if !(step_x.is_finite() && step_y.is_finite()) {
+                    outcome = LevelOutcome::Lost(LostReason::SmallDeterminant);
+                    break;
+                }
+                dx += step_x;
+                dy += step_y;
+                if step_x * step_x + step_y * step_y < min_step2 {
+                    outcome = LevelOutcome::Converged;
+                    break;
+                }
+            }
+            if !finest && matches!(outcome, LevelOutcome::Lost(_)) {
+                // A coarse level that cannot be used (window off the image, too blurred
+                // to have texture) leaves the estimate as it was; the finer levels decide.
+                dx = start_dx;
+                dy = start_dy;
+            }
+            outcome
+        };
+        if finest {
+            let point = Point::new(p.x + dx, p.y + dy);
+            let reason = match outcome {
+                LevelOutcome::Lost(reason) => Some(reason),
+                LevelOutcome::NotConverged => Some(LostReason::NotConverged),
+                LevelOutcome::Converged => None,
+            };
+            if let Some(reason) = reason {
+                let point = if point.x.is_finite() && point.y.is_finite() {
+                    point
+                } else {
+                    guess
+                };
+                return lost(point, reason);
+            }
+            // Residue at the final position, with α, β of the final windows.
+            if !sample_window(
+                img_j,
+                point.x,
+                point.y,
+                n,
+                &mut s.patch,
+                &mut s.j_val,
+                &mut s.j_gx,
+                &mut s.j_gy,
+            ) {
+                return lost(point, LostReason::OutOfImage);
+            }
+            let (alpha, beta) = gain_bias(model, moments(&s.i_val), moments(&s.j_val));
+            let residue = s
+                .i_val
+                .iter()
+                .zip(&s.j_val)
+                .map(|(&i, &j)| (i - (alpha * j + beta)).abs())
+                .sum::<f32>()
+                / npix;
+            let status = if residue <= config.max_residue {
+                TrackStatus::Tracked
+            } else {
+                TrackStatus::Lost(LostReason::LargeResidue)
+            };
+            return Track {
+                point,
+                status,
+                alpha,
+                beta,
+                residue,
+            };
+        }
+        dx *= 2.0;
+        dy *= 2.0;
+    }
+    // `levels` ≥ 1, so the loop above always reaches level 0 and returns there.
+    lost(guess, LostReason::OutOfImage)
+}
