@@ -5,6 +5,10 @@
 //! files, cameras, the GPU or the simulator. The simulator (`qualnav-sim`) and the real
 //! robot (`qualnav-robot`) both drive it through the traits of [`drive`].
 
+pub mod control;
 pub mod drive;
 pub mod image;
 pub mod klt;
+pub mod replay;
+pub mod route;
+pub mod teach;

@@ -1,0 +1,665 @@
+//! The replay phase of §IV-B, with the occlusion handling of §III-B.
+//!
+//! The [`Replayer`] walks the route's segments in order. At the start of a segment it
+//! establishes correspondence with the segment's first teaching image by tracking each
+//! stored 25×25 patch from its first-image position into the current frame (features
+//! that fail are dropped). It then tracks the survivors frame to frame, and on every
+//! frame compares their x-coordinates with the milestone image's (§II-D, [`control`]):
+//! votes, decision, bang-bang command.
+//!
+//! **Milestone detection** (§IV-B, Fig. 5). The mean squared error of the x-coordinates
+//! against the milestone falls while the robot approaches the milestone and rises after
+//! it. The milestone is taken as reached when the error has *risen on
+//! `milestone_rise_frames` (2) consecutive frames*, each rise measured over the same
+//! features in both frames (so a feature dropping out does not fake a rise). A single
+//! noisy frame can therefore not trigger it: a spike is followed by a fall, and after a
+//! single low outlier the error falls again on the next frame, both of which reset the
+//! count. The cost is a delay of `milestone_rise_frames` frames past the minimum.
+//!
+//! **Correspondence across segments.** Stored patches are tracked from their first-image
+//! position, shifted by the median image offset (current − milestone) of the features of
+//! the segment just completed: if the robot is yawed or displaced at the milestone, the
+//! next segment's features are displaced the same way. If too few features are found, a
+//! small set of horizontal offsets is searched (a yawed start moves every feature
+//! sideways by the same amount).
+//!
+//! **Occlusion** (§III-B). When a large share of the tracked features is lost within a
+//! few frames (default: half of them within 3 frames), or fewer than `min_features`
+//! remain, the replayer commands a stop and, on each new frame, tries to re-acquire the
+//! segment's stored patches at their last known positions. It resumes when enough are
+//! back; after `lost_timeout_s` stopped it declares itself lost (terminal) rather than
+//! drive blind.
+
+use std::collections::VecDeque;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::control::{
+    self, Command, ControlConfig, Turn, Vote, VoteCount, normalized, violation_px,
+};
+use crate::drive::{Frame, Velocity};
+use crate::image::{GrayImage, Pyramid};
+use crate::klt::{KltConfig, Point, track_features};
+use crate::route::{Route, RouteError};
+
+/// Replay parameters; `Default` gives the paper's values where it has them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReplayConfig {
+    /// Dead zone, speeds and steering (§II-D; paper indoor replay: 5 px, 40 mm/s, 3°/s).
+    pub control: ControlConfig,
+    /// Tracking knobs.
+    pub klt: KltConfig,
+    /// Consecutive rising frames of the MSE that mark the milestone (see module docs).
+    /// Default 2.
+    pub milestone_rise_frames: usize,
+    /// A loss of at least this fraction of the tracked features within
+    /// `loss_window_frames` frames is an occlusion: stop (§III-B). Default 0.5.
+    pub sudden_loss_fraction: f32,
+    /// Frames over which a sudden loss is measured. Default 3.
+    pub loss_window_frames: usize,
+    /// Fewer tracked features than this is not enough evidence to drive: stop. Default 5.
+    pub min_features: usize,
+    /// A segment start finds its features when at least this fraction of the stored ones
+    /// is found (else the offset search runs, then the replayer stops and retries).
+    /// Default 0.5.
+    pub acquire_fraction: f32,
+    /// While stopped, resume once this fraction of the features tracked before the loss
+    /// is re-acquired (and at least `min_features`). Default 0.7.
+    pub resume_fraction: f32,
+    /// Stopped for longer than this, seconds, the replayer is lost for good. Default 10 s.
+    pub lost_timeout_s: f64,
+    /// Horizontal offsets, pixels, tried at a segment start when the predicted positions
+    /// find too few features. Default ±8, ±16, ±24 px.
+    pub acquire_search_px: Vec<f32>,
+}
+
+impl Default for ReplayConfig {
+    fn default() -> Self {
+        Self {
+            control: ControlConfig::default(),
+            klt: KltConfig::default(),
+            milestone_rise_frames: 2,
+            sudden_loss_fraction: 0.5,
+            loss_window_frames: 3,
+            min_features: 5,
+            acquire_fraction: 0.5,
+            resume_fraction: 0.7,
+            lost_timeout_s: 10.0,
+            acquire_search_px: vec![-8.0, 8.0, -16.0, 16.0, -24.0, 24.0],
+        }
+    }
+}
+
+/// Why replay could not go on.
+#[derive(Debug, Error, PartialEq)]
+pub enum ReplayError {
+    #[error("the route has no segments")]
+    EmptyRoute,
+    #[error(transparent)]
+    Route(#[from] RouteError),
+    #[error("invalid replay configuration: {0}")]
+    Config(String),
+    #[error("frame {frame} is {got_width}×{got_height}, the route was taught at {width}×{height}")]
+    FrameSize {
+        frame: u64,
+        width: usize,
+        height: usize,
+        got_width: usize,
+        got_height: usize,
+    },
+    #[error("frame {frame} has time {time_s} s, not after the previous frame's {previous_s} s")]
+    TimeNotIncreasing {
+        frame: u64,
+        time_s: f64,
+        previous_s: f64,
+    },
+}
+
+/// The replayer's state after a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ReplayState {
+    /// Following the route.
+    Driving,
+    /// Too many features lost (an occluder, §III-B): stopped, re-acquiring.
+    OccludedStopped,
+    /// The last milestone was reached.
+    Finished,
+    /// Stopped too long without re-acquiring: lost for good; the robot stays stopped.
+    Lost,
+}
+
+impl ReplayState {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ReplayState::Driving => "driving",
+            ReplayState::OccludedStopped => "occluded_stopped",
+            ReplayState::Finished => "finished",
+            ReplayState::Lost => "lost",
+        }
+    }
+
+    /// Finished or lost: further frames change nothing.
+    pub fn is_terminal(&self) -> bool {
+        matches!(self, ReplayState::Finished | ReplayState::Lost)
+    }
+}
+
+/// One feature's part in a decision.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FeatureDecision {
+    /// Index of the feature among the segment's stored features.
+    pub index: usize,
+    /// Position in the current frame, pixels.
+    pub current: Point,
+    /// Position in the milestone image, pixels.
+    pub milestone: Point,
+    /// u_t: current x relative to the image centre, pixels, positive right.
+    pub u_current: f32,
+    /// u_d: milestone x relative to the image centre.
+    pub u_milestone: f32,
+    pub vote: Vote,
+    /// The normalized coordinate y of eq. (1).
+    pub normalized: f32,
+}
+
+/// A milestone reached in this step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MilestoneEvent {
+    /// The segment whose milestone was reached.
+    pub segment: usize,
+    /// Frame index at which the rise was confirmed (this step).
+    pub detected_frame: u64,
+    /// Frame index of the MSE minimum: where the milestone was.
+    pub minimum_frame: u64,
+}
+
+/// Everything one replay step decided, and why.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Decision {
+    /// Index of the frame in the replay run (0 = first).
+    pub frame_index: u64,
+    pub time_s: f64,
+    /// The segment being followed after this step.
+    pub segment: usize,
+    pub state: ReplayState,
+    pub command: Command,
+    /// The velocity to send to the base.
+    pub velocity: Velocity,
+    /// The vote's outcome (Straight when nothing voted or when stopped).
+    pub turn: Turn,
+    /// N_L and N_R.
+    pub votes: VoteCount,
+    /// Each tracked feature: coordinates, vote, normalized y.
+    pub features: Vec<FeatureDecision>,
+    /// Mean squared error of the x-coordinates against the milestone, px²; `None` with
+    /// no tracked features.
+    pub mse_px2: Option<f32>,
+    /// Features of the current segment tracked in this frame.
+    pub tracked: usize,
+    /// Features stored for the current segment.
+    pub stored: usize,
+    /// The stored features were (re-)acquired from their patches in this frame.
+    pub acquired: bool,
+    /// A milestone reached in this step (the segment index then already moved on).
+    pub milestone: Option<MilestoneEvent>,
+}
+
+#[derive(Clone, Copy)]
+struct Active {
+    index: usize,
+    current: Point,
+    /// Squared x error in the previous frame (for the same-set rise test).
+    previous_sq_err: Option<f32>,
+}
+
+/// Follows a taught [`Route`] (§IV-B).
+pub struct Replayer {
+    config: ReplayConfig,
+    route: Route,
+    center_x: f32,
+    segment: usize,
+    state: ReplayState,
+    frames: u64,
+    last_time_s: f64,
+    previous: Option<Pyramid>,
+    /// Patch pyramids of the current segment's stored features (built at its start).
+    patches: Vec<Pyramid>,
+    /// Last known position of every stored feature of the segment (for re-acquiring).
+    last_known: Vec<Point>,
+    active: Vec<Active>,
+    /// The segment's features still have to be found in the image.
+    needs_acquire: bool,
+    /// Image offset (current − milestone) carried to the next segment's start.
+    offset: Point,
+    /// Tracked counts of the last frames, for the sudden-loss test.
+    recent_counts: VecDeque<usize>,
+    /// Tracked count before the loss that stopped us.
+    count_before_loss: usize,
+    stopped_since_s: Option<f64>,
+    rises: usize,
+}
+
+impl Replayer {
+    pub fn new(route: Route, config: ReplayConfig) -> Result<Self, ReplayError> {
+        route.validate()?;
+        if route.segments.is_empty() {
+            return Err(ReplayError::EmptyRoute);
+        }
+        if config.milestone_rise_frames == 0 {
+            return Err(ReplayError::Config(
+                "milestone_rise_frames must be at least 1".into(),
+            ));
+        }
+        let fractions = [
+            ("sudden_loss_fraction", config.sudden_loss_fraction),
+            ("acquire_fraction", config.acquire_fraction),
+            ("resume_fraction", config.resume_fraction),
+        ];
+        for (name, value) in fractions {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(ReplayError::Config(format!(
+                    "{name} must lie in [0, 1], got {value}"
+                )));
+            }
+        }
+        if config.lost_timeout_s.is_nan() || config.lost_timeout_s < 0.0 {
+            return Err(ReplayError::Config(format!(
+                "lost_timeout_s must be non-negative, got {}",
+                config.lost_timeout_s
+            )));
+        }
+        let center_x = (route.settings.image_width as f32 - 1.0) / 2.0;
+        let mut replayer = Self {
+            config,
+            route,
+            center_x,
+            segment: 0,
+            state: ReplayState::Driving,
+            frames: 0,
+            last_time_s: f64::NEG_INFINITY,
+            previous: None,
+            patches: Vec::new(),
+            last_known: Vec::new(),
+            active: Vec::new(),
+            needs_acquire: true,
+            offset: Point::new(0.0, 0.0),
+            recent_counts: VecDeque::new(),
+            count_before_loss: 0,
+            stopped_since_s: None,
+            rises: 0,
+        };
+        replayer.enter_segment(0);
+        Ok(replayer)
+    }
+
+    pub fn route(&self) -> &Route {
+        &self.route
+    }
+
+    pub fn config(&self) -> &ReplayConfig {
+        &self.config
+    }
+
+    pub fn state(&self) -> ReplayState {
+        self.state
+    }
+
+    /// The segment being followed.
+    pub fn segment(&self) -> usize {
+        self.segment
+    }
+
+    /// Feeds the next frame; returns what to do.
+    pub fn step(&mut self, frame: &Frame) -> Result<Decision, ReplayError> {
+        let (w, h) = (frame.image.width(), frame.image.height());
+        let s = &self.route.settings;
+        if (w, h) != (s.image_width as usize, s.image_height as usize) {
+            return Err(ReplayError::FrameSize {
+                frame: self.frames,
+                width: s.image_width as usize,
+                height: s.image_height as usize,
+                got_width: w,
+                got_height: h,
+            });
+        }
+        if !frame.time_s.is_finite() || frame.time_s <= self.last_time_s {
+            return Err(ReplayError::TimeNotIncreasing {
+                frame: self.frames,
+                time_s: frame.time_s,
+                previous_s: self.last_time_s,
+            });
+        }
+        let frame_index = self.frames;
+        self.frames += 1;
+        self.last_time_s = frame.time_s;
+        if self.state.is_terminal() {
+            return Ok(self.decision(frame_index, frame.time_s, false, None));
+        }
+
+        let pyramid = Pyramid::new(&frame.image, self.config.klt.pyramid_levels);
+        let mut acquired = false;
+        let mut milestone = None;
+
+        match self.state {
+            ReplayState::Driving if !self.needs_acquire => {
+                self.track(&pyramid);
+                if self.occlusion_detected() {
+                    self.stop(frame.time_s);
+                } else if self.rises >= self.config.milestone_rise_frames {
+                    milestone = Some(MilestoneEvent {
+                        segment: self.segment,
+                        detected_frame: frame_index,
+                        minimum_frame: frame_index - self.rises as u64,
+                    });
+                    self.offset = self.median_offset();
+                    if self.segment + 1 >= self.route.segments.len() {
+                        self.state = ReplayState::Finished;
+                        self.active.clear();
+                    } else {
+                        self.enter_segment(self.segment + 1);
+                        acquired = true;
+                        self.acquire_at_segment_start(&pyramid, frame.time_s);
+                    }
+                }
+            }
+            ReplayState::Driving => {
+                acquired = true;
+                self.acquire_at_segment_start(&pyramid, frame.time_s);
+            }
+            ReplayState::OccludedStopped => {
+                acquired = true;
+                self.reacquire(&pyramid, frame.time_s);
+            }
+            ReplayState::Finished | ReplayState::Lost => unreachable!("handled above"),
+        }
+        self.previous = Some(pyramid);
+        Ok(self.decision(frame_index, frame.time_s, acquired, milestone))
+    }
+
+    fn enter_segment(&mut self, segment: usize) {
+        self.segment = segment;
+        let seg = &self.route.segments[segment];
+        let size = self.route.settings.patch_size as usize;
+        // Patches are validated to hold size² pixels; the pyramid keeps as many levels as
+        // a 25×25 patch allows.
+        self.patches = seg
+            .features
+            .iter()
+            .map(|f| {
+                let image = GrayImage::new(size, size, f.patch.clone())
+                    .expect("route validation guarantees patch sizes");
+                Pyramid::new(&image, self.config.klt.pyramid_levels)
+            })
+            .collect();
+        self.last_known = seg
+            .features
+            .iter()
+            .map(|f| Point::new(f.first.x + self.offset.x, f.first.y + self.offset.y))
+            .collect();
+        self.active.clear();
+        self.needs_acquire = true;
+        self.rises = 0;
+        self.recent_counts.clear();
+    }
+
+    /// Tracks each stored patch of the segment from `guesses` into the frame; returns
+    /// the found ones.
+    fn find_patches(&self, pyramid: &Pyramid, guesses: &[Point]) -> Vec<Active> {
+        let half = (self.route.settings.patch_size / 2) as f32;
+        let center = [Point::new(half, half)];
+        let mut found = Vec::new();
+        for (index, (patch, guess)) in self.patches.iter().zip(guesses).enumerate() {
+            let track = track_features(
+                &self.config.klt,
+                patch,
+                pyramid,
+                &center,
+                Some(std::slice::from_ref(guess)),
+            );
+            if let Some(t) = track.first()
+                && t.status.is_tracked()
+            {
+                found.push(Active {
+                    index,
+                    current: t.point,
+                    previous_sq_err: None,
+                });
+            }
+        }
+        found
+    }
+
+    fn acquire_at_segment_start(&mut self, pyramid: &Pyramid, time_s: f64) {
+        let stored = self.patches.len();
+        let needed = self.acquire_threshold(stored);
+        let mut best = self.find_patches(pyramid, &self.last_known);
+        if best.len() < needed {
+            for &dx in &self.config.acquire_search_px {
+                let guesses: Vec<Point> = self
+                    .last_known
+                    .iter()
+                    .map(|p| Point::new(p.x + dx, p.y))
+                    .collect();
+                let found = self.find_patches(pyramid, &guesses);
+                if found.len() > best.len() {
+                    best = found;
+                }
+                if best.len() >= needed {
+                    break;
+                }
+            }
+        }
+        if best.len() >= needed {
+            self.activate(best);
+            self.needs_acquire = false;
+        } else {
+            // Not enough of the segment in view: stand still and keep looking.
+            self.count_before_loss = stored;
+            self.stop(time_s);
+        }
+    }
+
+    fn acquire_threshold(&self, stored: usize) -> usize {
+        let by_fraction = (self.config.acquire_fraction * stored as f32).ceil() as usize;
+        by_fraction.max(self.config.min_features.min(stored)).max(1)
+    }
+
+    fn activate(&mut self, found: Vec<Active>) {
+        for a in &found {
+            self.last_known[a.index] = a.current;
+        }
+        self.active = found;
+        self.rises = 0;
+        self.recent_counts.clear();
+        self.recent_counts.push_back(self.active.len());
+        self.stopped_since_s = None;
+        self.state = ReplayState::Driving;
+    }
+
+    fn stop(&mut self, time_s: f64) {
+        if self.state != ReplayState::OccludedStopped {
+            if self.state == ReplayState::Driving && !self.needs_acquire {
+                self.count_before_loss = self.recent_counts.iter().copied().max().unwrap_or(0);
+            }
+            self.state = ReplayState::OccludedStopped;
+            self.stopped_since_s = Some(time_s);
+        }
+        self.active.clear();
+    }
+
+    fn reacquire(&mut self, pyramid: &Pyramid, time_s: f64) {
+        let found = self.find_patches(pyramid, &self.last_known);
+        let stored = self.patches.len();
+        let needed = if self.needs_acquire {
+            self.acquire_threshold(stored)
+        } else {
+            let by_fraction =
+                (self.config.resume_fraction * self.count_before_loss as f32).ceil() as usize;
+            by_fraction.max(self.config.min_features.min(stored)).max(1)
+        };
+        if found.len() >= needed {
+            self.activate(found);
+            self.needs_acquire = false;
+            return;
+        }
+        let since = self.stopped_since_s.unwrap_or(time_s);
+        if time_s - since > self.config.lost_timeout_s {
+            self.state = ReplayState::Lost;
+            self.active.clear();
+        }
+    }
+
+    /// Tracks the active features into the new frame and updates the rise count.
+    fn track(&mut self, pyramid: &Pyramid) {
+        let Some(previous) = self.previous.as_ref() else {
+            return;
+        };
+        let points: Vec<Point> = self.active.iter().map(|a| a.current).collect();
+        let tracks = track_features(&self.config.klt, previous, pyramid, &points, None);
+        let seg = &self.route.segments[self.segment];
+        let (mut now, mut before, mut compared) = (0.0f64, 0.0f64, 0usize);
+        let mut kept = Vec::with_capacity(self.active.len());
+        for (mut a, t) in self.active.iter().copied().zip(tracks) {
+            if !t.status.is_tracked() {
+                continue;
+            }
+            a.current = t.point;
+            let err = t.point.x - seg.features[a.index].milestone.x;
+            let sq = err * err;
+            if let Some(prev) = a.previous_sq_err {
+                now += f64::from(sq);
+                before += f64::from(prev);
+                compared += 1;
+            }
+            a.previous_sq_err = Some(sq);
+            self.last_known[a.index] = a.current;
+            kept.push(a);
+        }
+        self.active = kept;
+        // The MSE rose when it did over the same features in both frames.
+        if compared > 0 && now > before {
+            self.rises += 1;
+        } else {
+            self.rises = 0;
+        }
+        self.recent_counts.push_back(self.active.len());
+        while self.recent_counts.len() > self.config.loss_window_frames.max(1) + 1 {
+            self.recent_counts.pop_front();
+        }
+    }
+
+    fn occlusion_detected(&self) -> bool {
+        let now = self.active.len();
+        if now < self.config.min_features.min(self.patches.len()).max(1) {
+            return true;
+        }
+        let most = self.recent_counts.iter().copied().max().unwrap_or(now);
+        most > 0 && (most - now) as f32 >= self.config.sudden_loss_fraction * most as f32
+    }
+
+    fn median_offset(&self) -> Point {
+        let seg = &self.route.segments[self.segment];
+        let mut dx: Vec<f32> = Vec::with_capacity(self.active.len());
+        let mut dy: Vec<f32> = Vec::with_capacity(self.active.len());
+        for a in &self.active {
+            let m = seg.features[a.index].milestone;
+            dx.push(a.current.x - m.x);
+            dy.push(a.current.y - m.y);
+        }
+        Point::new(median(&mut dx), median(&mut dy))
+    }
+
+    fn decision(
+        &self,
+        frame_index: u64,
+        time_s: f64,
+        acquired: bool,
+        milestone: Option<MilestoneEvent>,
+    ) -> Decision {
+        let seg = &self.route.segments[self.segment];
+        let dz = self.config.control.dead_zone_px;
+        let features: Vec<FeatureDecision> = self
+            .active
+            .iter()
+            .map(|a| {
+                let m = seg.features[a.index].milestone;
+                let u_t = a.current.x - self.center_x;
+                let u_d = m.x - self.center_x;
+                FeatureDecision {
+                    index: a.index,
+                    current: a.current,
+                    milestone: m,
+                    u_current: u_t,
+                    u_milestone: u_d,
+                    vote: control::vote(u_t, u_d, dz),
+                    normalized: normalized(u_t, u_d),
+                }
+            })
+            .collect();
+        let mse_px2 = (!features.is_empty()).then(|| {
+            let sum: f64 = features
+                .iter()
+                .map(|f| f64::from(f.u_current - f.u_milestone).powi(2))
+                .sum();
+            (sum / features.len() as f64) as f32
+        });
+        let driving = self.state == ReplayState::Driving;
+        let votes = if driving {
+            VoteCount::tally(features.iter().map(|f| f.vote))
+        } else {
+            VoteCount::default()
+        };
+        let turn = votes.turn();
+        let command = if driving {
+            Command::from_turn(turn)
+        } else {
+            Command::Stop
+        };
+        let winning = match turn {
+            Turn::Left => Vote::Left,
+            Turn::Right => Vote::Right,
+            Turn::Straight => Vote::None,
+        };
+        let mut violations: Vec<f32> = features
+            .iter()
+            .filter(|f| f.vote == winning && winning != Vote::None)
+            .map(|f| violation_px(f.u_current, f.u_milestone, f.vote))
+            .collect();
+        let velocity = self
+            .config
+            .control
+            .velocity(command, median(&mut violations));
+        Decision {
+            frame_index,
+            time_s,
+            segment: self.segment,
+            state: self.state,
+            command,
+            velocity,
+            turn,
+            votes,
+            features,
+            mse_px2,
+            tracked: self.active.len(),
+            stored: seg.features.len(),
+            acquired,
+            milestone,
+        }
+    }
+}
+
+/// Median of the values (0 for none); reorders `values`.
+fn median(values: &mut [f32]) -> f32 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(|a, b| a.total_cmp(b));
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
+}
