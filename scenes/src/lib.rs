@@ -1,1 +1,145 @@
-//! Scene descriptions for the qualnav simulator.
+//! Scene descriptions for the qualnav simulator: worlds as TOML, procedural textures,
+//! validation.
+//!
+//! A world file (`scenes/*.toml`) lists ground (`[[plane]]`, `[[ramp]]`,
+//! `[[heightfield]]`), static objects (`[[box]]`, `[[cylinder]]`, `[[billboard]]`,
+//! `[[mesh]]`), moving occluders (`[[occluder]]`), `[lighting]` and `[sky]`; see
+//! [`model`] for every field. Units: metres, degrees, seconds; z up, yaw CCW about +z
+//! from +x. Loading rejects unknown fields and bad values with an error naming the
+//! file, the line and the field.
+//!
+//! The worlds stand for the places of the paper's trials (Chen & Birchfield, §V).
+
+pub mod mesh;
+pub mod model;
+pub mod texture;
+mod validate;
+
+use std::path::{Path, PathBuf};
+
+pub use model::*;
+pub use texture::TextureName;
+use thiserror::Error;
+
+/// Why a scene could not be loaded.
+#[derive(Debug, Error)]
+pub enum SceneError {
+    #[error("cannot read scene file {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML, or a field is unknown, missing or of the wrong type.
+    #[error("{}:{line}: {field}: {message}", file.display())]
+    Parse {
+        file: PathBuf,
+        line: usize,
+        /// Dotted path of the offending field (`box[2].material.texture`), or `(file)`.
+        field: String,
+        message: String,
+    },
+    /// The file parses but a value is out of range or inconsistent.
+    #[error("{}:{line}: {field}: {message}", file.display())]
+    Invalid {
+        file: PathBuf,
+        line: usize,
+        field: String,
+        message: String,
+    },
+    /// A file the scene refers to (image, mesh) is missing or unreadable.
+    #[error("{}:{line}: {field}: {message}", file.display())]
+    Asset {
+        file: PathBuf,
+        line: usize,
+        field: String,
+        message: String,
+    },
+}
+
+impl SceneError {
+    /// The line (1-based) in the scene file the error points at, when there is one.
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            SceneError::Io { .. } => None,
+            SceneError::Parse { line, .. }
+            | SceneError::Invalid { line, .. }
+            | SceneError::Asset { line, .. } => Some(*line),
+        }
+    }
+
+    /// The field the error names, when there is one.
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            SceneError::Io { .. } => None,
+            SceneError::Parse { field, .. }
+            | SceneError::Invalid { field, .. }
+            | SceneError::Asset { field, .. } => Some(field),
+        }
+    }
+}
+
+impl Scene {
+    /// Loads and validates a world file; relative asset paths resolve against its
+    /// directory.
+    pub fn load(path: impl AsRef<Path>) -> Result<Scene, SceneError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Self::parse(&text, path, base)
+    }
+
+    /// Parses and validates a world given as a string; relative asset paths resolve
+    /// against the current directory. Errors name the file as `<string>`.
+    pub fn from_toml_str(text: &str) -> Result<Scene, SceneError> {
+        Self::parse(text, Path::new("<string>"), PathBuf::new())
+    }
+
+    /// Parses `text` as if read from `file`, resolving assets against `base_dir`.
+    pub fn parse(text: &str, file: &Path, base_dir: PathBuf) -> Result<Scene, SceneError> {
+        let mut scene: Scene = toml::from_str(text).map_err(|e| {
+            let span = e.span().unwrap_or(0..0);
+            let mut offset = span.start;
+            // An empty span just after a line break (an unclosed table) belongs to the
+            // line it ends.
+            if span.is_empty() && offset > 0 && text.as_bytes().get(offset - 1) == Some(&b'\n') {
+                offset -= 1;
+            }
+            SceneError::Parse {
+                file: file.to_path_buf(),
+                line: line_of(text, offset),
+                field: validate::field_at(text, offset),
+                message: e.message().trim().to_string(),
+            }
+        })?;
+        scene.base_dir = base_dir;
+        validate::validate(&scene, text, file)?;
+        Ok(scene)
+    }
+
+    /// Resolves a path from the scene file against its directory.
+    pub fn resolve(&self, relative: &Path) -> PathBuf {
+        if relative.is_absolute() {
+            relative.to_path_buf()
+        } else {
+            self.base_dir.join(relative)
+        }
+    }
+
+    /// Total number of static objects (boxes, cylinders, billboards, meshes).
+    pub fn object_count(&self) -> usize {
+        self.boxes.len() + self.cylinders.len() + self.billboards.len() + self.meshes.len()
+    }
+}
+
+/// 1-based line of a byte offset.
+fn line_of(text: &str, offset: usize) -> usize {
+    let end = offset.min(text.len());
+    text.as_bytes()[..end]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}

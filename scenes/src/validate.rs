@@ -1,0 +1,368 @@
+//! Value checks after parsing, and mapping fields to lines of the file.
+//!
+//! serde/toml reject unknown fields and wrong types; this rejects values that parse but
+//! make no world (negative sizes, a ramp without rise, a path of one point, a missing
+//! image), naming the field and the line it is on.
+
+use std::path::Path;
+
+use toml::Spanned;
+use toml::de::{DeTable, DeValue};
+
+use crate::{Material, Scene, SceneError, line_of};
+
+/// One step of a field path: a key or an array index.
+#[derive(Clone, Debug)]
+enum Seg {
+    Key(&'static str),
+    Index(usize),
+}
+
+/// A field path like `box[2].material.tile_m`.
+#[derive(Clone, Debug, Default)]
+struct FieldPath(Vec<Seg>);
+
+impl FieldPath {
+    fn key(&self, k: &'static str) -> FieldPath {
+        let mut p = self.clone();
+        p.0.push(Seg::Key(k));
+        p
+    }
+    fn index(&self, i: usize) -> FieldPath {
+        let mut p = self.clone();
+        p.0.push(Seg::Index(i));
+        p
+    }
+    fn display(&self) -> String {
+        let mut s = String::new();
+        for seg in &self.0 {
+            match seg {
+                Seg::Key(k) => {
+                    if !s.is_empty() {
+                        s.push('.');
+                    }
+                    s.push_str(k);
+                }
+                Seg::Index(i) => s.push_str(&format!("[{i}]")),
+            }
+        }
+        s
+    }
+}
+
+struct Checker<'a> {
+    text: &'a str,
+    file: &'a Path,
+    doc: Option<Spanned<DeTable<'a>>>,
+}
+
+impl Checker<'_> {
+    /// Byte offset of the deepest part of `path` present in the file.
+    fn offset_of(&self, path: &FieldPath) -> usize {
+        let Some(doc) = &self.doc else { return 0 };
+        let mut offset = doc.span().start;
+        let mut node: Option<&DeValue> = None;
+        let mut table: Option<&DeTable> = Some(doc.get_ref());
+        for seg in &path.0 {
+            let next = match (seg, table, node) {
+                (Seg::Key(k), Some(t), _) => t.get(*k),
+                (Seg::Index(i), _, Some(DeValue::Array(a))) => a.get(*i),
+                _ => None,
+            };
+            let Some(next) = next else { break };
+            offset = next.span().start;
+            node = Some(next.get_ref());
+            table = next.get_ref().as_table();
+        }
+        offset
+    }
+
+    fn invalid(&self, path: &FieldPath, message: impl Into<String>) -> SceneError {
+        SceneError::Invalid {
+            file: self.file.to_path_buf(),
+            line: line_of(self.text, self.offset_of(path)),
+            field: path.display(),
+            message: message.into(),
+        }
+    }
+
+    fn asset(&self, path: &FieldPath, message: impl Into<String>) -> SceneError {
+        SceneError::Asset {
+            file: self.file.to_path_buf(),
+            line: line_of(self.text, self.offset_of(path)),
+            field: path.display(),
+            message: message.into(),
+        }
+    }
+
+    fn finite(&self, path: &FieldPath, values: &[f64]) -> Result<(), SceneError> {
+        if values.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.invalid(path, "must be a finite number"))
+        }
+    }
+
+    fn positive(&self, path: &FieldPath, values: &[f64]) -> Result<(), SceneError> {
+        self.finite(path, values)?;
+        if values.iter().all(|&v| v > 0.0) {
+            Ok(())
+        } else {
+            Err(self.invalid(
+                path,
+                format!("must be greater than 0 (metres), got {values:?}"),
+            ))
+        }
+    }
+
+    fn in_range(&self, path: &FieldPath, v: f64, lo: f64, hi: f64) -> Result<(), SceneError> {
+        self.finite(path, &[v])?;
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.invalid(path, format!("must be in {lo}..={hi}, got {v}")))
+        }
+    }
+
+    fn colour(&self, path: &FieldPath, rgb: &[f32; 3]) -> Result<(), SceneError> {
+        if rgb.iter().all(|c| c.is_finite() && *c >= 0.0) {
+            Ok(())
+        } else {
+            Err(self.invalid(path, format!("colour components must be ≥ 0, got {rgb:?}")))
+        }
+    }
+
+    fn pose(&self, path: &FieldPath, pose: &crate::Pose) -> Result<(), SceneError> {
+        self.finite(&path.key("position_m"), &pose.position_m)?;
+        self.finite(&path.key("yaw_deg"), &[pose.yaw_deg])
+    }
+
+    fn material(&self, scene: &Scene, path: &FieldPath, m: &Material) -> Result<(), SceneError> {
+        match (&m.texture, &m.image) {
+            (Some(_), Some(_)) => {
+                return Err(self.invalid(path, "give either `texture` or `image`, not both"));
+            }
+            (None, None) => {
+                return Err(self.invalid(
+                    path,
+                    "needs `texture = \"<name>\"` (procedural) or `image = \"file.png\"`",
+                ));
+            }
+            (None, Some(image)) => {
+                let p = path.key("image");
+                let ext = image
+                    .extension()
+                    .and_then(|e| e.to_str())
+                    .map(str::to_ascii_lowercase);
+                if !matches!(ext.as_deref(), Some("png" | "jpg" | "jpeg")) {
+                    return Err(self.invalid(&p, "image must be a .png, .jpg or .jpeg file"));
+                }
+                let full = scene.resolve(image);
+                if !full.is_file() {
+                    return Err(self.asset(&p, format!("image {} not found", full.display())));
+                }
+            }
+            (Some(_), None) => {}
+        }
+        if let Some(tile) = m.tile_m {
+            self.positive(&path.key("tile_m"), &tile)?;
+        }
+        self.colour(&path.key("tint"), &m.tint)
+    }
+}
+
+/// Checks every value of a parsed scene.
+pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), SceneError> {
+    let c = Checker {
+        text,
+        file,
+        doc: DeTable::parse(text).ok(),
+    };
+    let root = FieldPath::default();
+
+    let sky = root.key("sky");
+    c.colour(&sky.key("zenith_rgb"), &scene.sky.zenith_rgb)?;
+    c.colour(&sky.key("horizon_rgb"), &scene.sky.horizon_rgb)?;
+
+    let light = root.key("lighting");
+    let keys = std::iter::once((light.clone(), scene.lighting.base())).chain(
+        scene
+            .lighting
+            .schedule
+            .iter()
+            .enumerate()
+            .map(|(i, k)| (light.key("schedule").index(i), *k)),
+    );
+    let mut previous_time: Option<f64> = None;
+    for (i, (p, k)) in keys.enumerate() {
+        c.in_range(&p.key("sun_elevation_deg"), k.sun_elevation_deg, 0.0, 90.0)?;
+        c.finite(&p.key("sun_azimuth_deg"), &[k.sun_azimuth_deg])?;
+        c.in_range(&p.key("sun_intensity"), k.sun_intensity, 0.0, 100.0)?;
+        c.in_range(&p.key("ambient_intensity"), k.ambient_intensity, 0.0, 100.0)?;
+        c.in_range(&p.key("sky_intensity"), k.sky_intensity, 0.0, 100.0)?;
+        if i > 0 {
+            c.finite(&p.key("time_s"), &[k.time_s])?;
+            if let Some(t) = previous_time
+                && k.time_s <= t
+            {
+                return Err(c.invalid(
+                    &p.key("time_s"),
+                    format!("schedule times must increase, {} follows {t}", k.time_s),
+                ));
+            }
+            previous_time = Some(k.time_s);
+        }
+    }
+    if let Some(clouds) = &scene.lighting.clouds {
+        let p = light.key("clouds");
+        c.in_range(&p.key("cover"), clouds.cover, 0.0, 1.0)?;
+        c.in_range(&p.key("darkness"), clouds.darkness, 0.0, 1.0)?;
+        c.positive(&p.key("scale_m"), &[clouds.scale_m])?;
+        c.finite(&p.key("velocity_mps"), &clouds.velocity_mps)?;
+    }
+
+    for (i, plane) in scene.planes.iter().enumerate() {
+        let p = root.key("plane").index(i);
+        c.finite(&p.key("center_m"), &plane.center_m)?;
+        c.positive(&p.key("size_m"), &plane.size_m)?;
+        c.finite(&p.key("z_m"), &[plane.z_m])?;
+        c.material(scene, &p.key("material"), &plane.material)?;
+    }
+    for (i, ramp) in scene.ramps.iter().enumerate() {
+        let p = root.key("ramp").index(i);
+        c.pose(&p.key("pose"), &ramp.pose)?;
+        c.positive(&p.key("length_m"), &[ramp.length_m])?;
+        c.positive(&p.key("width_m"), &[ramp.width_m])?;
+        c.positive(&p.key("rise_m"), &[ramp.rise_m])?;
+        c.material(scene, &p.key("material"), &ramp.material)?;
+    }
+    for (i, hf) in scene.heightfields.iter().enumerate() {
+        let p = root.key("heightfield").index(i);
+        c.finite(&p.key("origin_m"), &hf.origin_m)?;
+        c.positive(&p.key("cell_m"), &[hf.cell_m])?;
+        let hp = p.key("heights_m");
+        let cols = hf.heights_m.first().map_or(0, Vec::len);
+        if hf.heights_m.len() < 2 || cols < 2 {
+            return Err(c.invalid(&hp, "needs at least 2 rows of at least 2 heights"));
+        }
+        for (r, row) in hf.heights_m.iter().enumerate() {
+            if row.len() != cols {
+                return Err(c.invalid(
+                    &hp.index(r),
+                    format!("row has {} heights, the first row has {cols}", row.len()),
+                ));
+            }
+            c.finite(&hp.index(r), row)?;
+        }
+        c.material(scene, &p.key("material"), &hf.material)?;
+    }
+    for (i, b) in scene.boxes.iter().enumerate() {
+        let p = root.key("box").index(i);
+        c.pose(&p.key("pose"), &b.pose)?;
+        c.positive(&p.key("size_m"), &b.size_m)?;
+        c.material(scene, &p.key("material"), &b.material)?;
+    }
+    for (i, cy) in scene.cylinders.iter().enumerate() {
+        let p = root.key("cylinder").index(i);
+        c.pose(&p.key("pose"), &cy.pose)?;
+        c.positive(&p.key("radius_m"), &[cy.radius_m])?;
+        c.positive(&p.key("height_m"), &[cy.height_m])?;
+        c.material(scene, &p.key("material"), &cy.material)?;
+    }
+    for (i, b) in scene.billboards.iter().enumerate() {
+        let p = root.key("billboard").index(i);
+        c.pose(&p.key("pose"), &b.pose)?;
+        c.positive(&p.key("size_m"), &b.size_m)?;
+        c.material(scene, &p.key("material"), &b.material)?;
+    }
+    for (i, m) in scene.meshes.iter().enumerate() {
+        let p = root.key("mesh").index(i);
+        c.pose(&p.key("pose"), &m.pose)?;
+        c.positive(&p.key("scale"), &[m.scale])?;
+        let fp = p.key("file");
+        let ext = m.file.extension().and_then(|e| e.to_str());
+        if !ext.is_some_and(|e| e.eq_ignore_ascii_case("obj")) {
+            return Err(c.invalid(&fp, "mesh must be a Wavefront .obj file"));
+        }
+        let full = scene.resolve(&m.file);
+        if let Err(e) = crate::mesh::load_obj(&full) {
+            return Err(c.asset(&fp, e.to_string()));
+        }
+        c.material(scene, &p.key("material"), &m.material)?;
+    }
+    for (i, o) in scene.occluders.iter().enumerate() {
+        let p = root.key("occluder").index(i);
+        c.positive(&p.key("size_m"), &o.size_m)?;
+        if o.shape == crate::OccluderShape::Cylinder && o.size_m[0] != o.size_m[1] {
+            return Err(c.invalid(
+                &p.key("size_m"),
+                "a cylinder's size_m is [diameter, diameter, height]",
+            ));
+        }
+        c.finite(&p.key("z_m"), &[o.z_m])?;
+        c.finite(&p.key("start_time_s"), &[o.start_time_s])?;
+        c.material(scene, &p.key("material"), &o.material)?;
+        let pp = p.key("path");
+        if o.path.len() < 2 {
+            return Err(c.invalid(&pp, "an occluder's path needs at least 2 waypoints"));
+        }
+        for (w, wp) in o.path.iter().enumerate() {
+            let wpath = pp.index(w);
+            c.finite(&wpath.key("at_m"), &wp.at_m)?;
+            c.in_range(&wpath.key("speed_mps"), wp.speed_mps, 0.0, 100.0)?;
+            c.in_range(&wpath.key("wait_s"), wp.wait_s, 0.0, 1e9)?;
+        }
+    }
+    Ok(())
+}
+
+/// The dotted path of the field at byte `offset` (for parse errors), or `(file)`.
+pub(crate) fn field_at(text: &str, offset: usize) -> String {
+    let (doc, _) = DeTable::parse_recoverable(text);
+    let mut best: Option<(usize, String)> = None;
+    walk_table(doc.get_ref(), "", offset, &mut best);
+    best.map_or_else(|| "(file)".to_string(), |(_, p)| p)
+}
+
+/// Finds the deepest key whose key or value span contains `offset`; failing that the
+/// closest key that starts before it on the same entry.
+fn walk_table(t: &DeTable, prefix: &str, offset: usize, best: &mut Option<(usize, String)>) {
+    for (k, v) in t.iter() {
+        let path = if prefix.is_empty() {
+            k.get_ref().to_string()
+        } else {
+            format!("{prefix}.{}", k.get_ref())
+        };
+        walk_value(v, &path, k.span(), offset, best);
+    }
+}
+
+fn walk_value(
+    v: &Spanned<DeValue>,
+    path: &str,
+    key_span: std::ops::Range<usize>,
+    offset: usize,
+    best: &mut Option<(usize, String)>,
+) {
+    let vs = v.span();
+    let hit = key_span.contains(&offset) || vs.contains(&offset) || vs.start == offset;
+    let score = key_span.start.min(vs.start);
+    // Closest key at or before the offset, deeper paths win on ties.
+    if (hit || key_span.start <= offset)
+        && best.as_ref().is_none_or(|(s, p)| {
+            score > *s || (score == *s && p.len() < path.len()) || (hit && score >= *s)
+        })
+    {
+        *best = Some((score, path.to_string()));
+    }
+    match v.get_ref() {
+        DeValue::Table(t) => walk_table(t, path, offset, best),
+        DeValue::Array(a) => {
+            for (i, item) in a.iter().enumerate() {
+                let ip = format!("{path}[{i}]");
+                walk_value(item, &ip, item.span(), offset, best);
+            }
+        }
+        _ => {}
+    }
+}

@@ -1,0 +1,193 @@
+//! Loading world files: good ones load, each kind of bad one gives its error, naming the
+//! line and the field.
+
+use qualnav_scenes::{Scene, SceneError, TextureName};
+
+const GOOD: &str = r#"
+name = "test yard"
+
+[lighting]
+sun_elevation_deg = 40
+sun_intensity = 0.9
+
+[[lighting.schedule]]
+time_s = 10
+sun_intensity = 0.2
+ambient_intensity = 0.1
+
+[[plane]]
+center_m = [0, 0]
+size_m = [20, 20]
+material = { texture = "asphalt", seed = 3, tile_m = [4, 4] }
+
+[[box]]
+pose = { position_m = [5, 0, 0], yaw_deg = 30 }
+size_m = [1, 2, 1.5]
+material = { texture = "bricks", tint = [0.9, 0.6, 0.5] }
+
+[[occluder]]
+shape = "cylinder"
+size_m = [0.5, 0.5, 1.7]
+material = { texture = "noise" }
+start_time_s = 2
+path = [{ at_m = [0, -5], speed_mps = 1.0 }, { at_m = [0, 5] }]
+"#;
+
+#[test]
+fn good_scene_loads_with_its_values() {
+    let s = Scene::from_toml_str(GOOD).unwrap();
+    assert_eq!(s.name, "test yard");
+    assert_eq!(s.planes[0].material.texture, Some(TextureName::Asphalt));
+    assert_eq!(s.boxes[0].size_m, [1.0, 2.0, 1.5]);
+    assert!(s.boxes[0].collide);
+    assert_eq!(s.lighting.sun_elevation_deg, 40.0);
+    // Halfway to the first key at 10 s.
+    let mid = s.lighting.at(5.0);
+    assert!((mid.sun_intensity - 0.55).abs() < 1e-12);
+    assert!((s.lighting.at(20.0).sun_intensity - 0.2).abs() < 1e-12);
+}
+
+#[test]
+fn occluder_follows_its_path_in_time() {
+    let s = Scene::from_toml_str(GOOD).unwrap();
+    let o = &s.occluders[0];
+    assert_eq!(o.pose_at(0.0).position_m, [0.0, -5.0, 0.0]);
+    let p = o.pose_at(7.0); // 5 s after start at 1 m/s
+    assert!((p.position_m[1] - 0.0).abs() < 1e-12);
+    assert!((p.yaw_deg - 90.0).abs() < 1e-12);
+    assert_eq!(o.pose_at(100.0).position_m, [0.0, 5.0, 0.0]);
+}
+
+fn err(text: &str) -> SceneError {
+    match Scene::from_toml_str(text) {
+        Ok(_) => panic!("scene should have been rejected:\n{text}"),
+        Err(e) => e,
+    }
+}
+
+fn line_with(text: &str, needle: &str) -> usize {
+    text.lines().position(|l| l.contains(needle)).unwrap() + 1
+}
+
+#[test]
+fn unknown_field_is_rejected_with_line_and_field() {
+    let text = GOOD.replace("size_m = [1, 2, 1.5]", "size_m = [1, 2, 1.5]\ncolour = 3");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Parse { .. }), "{e}");
+    assert_eq!(e.line(), Some(line_with(&text, "colour = 3")));
+    assert!(e.to_string().contains("colour"), "{e}");
+}
+
+#[test]
+fn unknown_texture_name_is_rejected() {
+    let text = GOOD.replace("\"bricks\"", "\"brickz\"");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Parse { .. }), "{e}");
+    assert_eq!(e.line(), Some(line_with(&text, "brickz")));
+    assert!(e.to_string().contains("brickz"), "{e}");
+    assert_eq!(e.field(), Some("box[0].material.texture"), "{e}");
+}
+
+#[test]
+fn wrong_type_is_rejected() {
+    let text = GOOD.replace("sun_intensity = 0.9", "sun_intensity = \"bright\"");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Parse { .. }), "{e}");
+    assert_eq!(e.line(), Some(line_with(&text, "\"bright\"")));
+    assert_eq!(e.field(), Some("lighting.sun_intensity"), "{e}");
+}
+
+#[test]
+fn missing_required_field_is_rejected() {
+    let text = GOOD.replace("size_m = [1, 2, 1.5]\n", "");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Parse { .. }), "{e}");
+    assert!(e.to_string().contains("size_m"), "{e}");
+}
+
+#[test]
+fn toml_syntax_error_names_line() {
+    let text = GOOD.replace("yaw_deg = 30 }", "yaw_deg = 30");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Parse { .. }), "{e}");
+    assert_eq!(e.line(), Some(line_with(&text, "yaw_deg = 30")));
+}
+
+#[test]
+fn negative_size_is_rejected() {
+    let text = GOOD.replace("size_m = [1, 2, 1.5]", "size_m = [1, -2, 1.5]");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
+    assert_eq!(e.field(), Some("box[0].size_m"));
+    assert_eq!(e.line(), Some(line_with(&text, "[1, -2, 1.5]")));
+}
+
+#[test]
+fn out_of_range_light_is_rejected() {
+    let text = GOOD.replace("sun_elevation_deg = 40", "sun_elevation_deg = 120");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
+    assert_eq!(e.field(), Some("lighting.sun_elevation_deg"));
+    assert_eq!(e.line(), Some(line_with(&text, "= 120")));
+}
+
+#[test]
+fn schedule_out_of_order_is_rejected() {
+    let text = format!("{GOOD}\n[[lighting.schedule]]\ntime_s = 5\n").replace(
+        "[[plane]]",
+        "[[lighting.schedule]]\ntime_s = 5\n\n[[plane]]",
+    );
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
+    assert_eq!(e.field(), Some("lighting.schedule[1].time_s"), "{e}");
+}
+
+#[test]
+fn short_occluder_path_is_rejected() {
+    let text = GOOD.replace(", { at_m = [0, 5] }]", "]");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
+    assert_eq!(e.field(), Some("occluder[0].path"));
+    assert_eq!(e.line(), Some(line_with(&text, "path = ")));
+}
+
+#[test]
+fn material_without_texture_or_image_is_rejected() {
+    let text = GOOD.replace("{ texture = \"noise\" }", "{ seed = 4 }");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
+    assert_eq!(e.field(), Some("occluder[0].material"));
+}
+
+#[test]
+fn missing_image_file_is_rejected() {
+    let text = GOOD.replace(
+        "{ texture = \"noise\" }",
+        "{ image = \"nowhere/poster.png\" }",
+    );
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Asset { .. }), "{e}");
+    assert_eq!(e.field(), Some("occluder[0].material.image"));
+    assert!(e.to_string().contains("poster.png"), "{e}");
+}
+
+#[test]
+fn ragged_heightfield_is_rejected() {
+    let text = format!(
+        "{GOOD}\n[[heightfield]]\norigin_m = [0, 0]\ncell_m = 1\nheights_m = [[0, 0], [0]]\nmaterial = {{ texture = \"grass\" }}\n"
+    );
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
+    assert_eq!(e.field(), Some("heightfield[0].heights_m[1]"));
+}
+
+#[test]
+fn load_names_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, GOOD.replace("= [1, 2, 1.5]", "= [0, 2, 1.5]")).unwrap();
+    let e = Scene::load(&path).unwrap_err();
+    assert!(e.to_string().contains("bad.toml"), "{e}");
+    let missing = Scene::load(dir.path().join("none.toml")).unwrap_err();
+    assert!(matches!(missing, SceneError::Io { .. }));
+}
