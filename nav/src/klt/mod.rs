@@ -55,8 +55,9 @@ pub struct KltConfig {
     /// Side of the square window W, pixels (odd; even values are rounded up, minimum 3).
     /// Default 7 (KLT's 7×7).
     pub window: usize,
-    /// Pyramid levels used by the tracker (1 = no pyramid). Default 3: with a 7×7 window
-    /// this reaches displacements of about ±15 px.
+    /// Pyramid levels used by the tracker (1 = no pyramid). Default 4: with a 7×7 window
+    /// and gain/bias on, 4 levels track ±15 px shifts (99.7 % within 0.5 px in
+    /// `nav/tests/klt_accuracy.rs`) where 3 levels keep only about 88 %.
     pub pyramid_levels: usize,
     /// Selection threshold on the smaller eigenvalue of Z / (W·W), i.e. the mean of g gᵀ
     /// over the window, in (intensity levels per pixel)². Default 10.
@@ -87,7 +88,7 @@ impl Default for KltConfig {
     fn default() -> Self {
         Self {
             window: 7,
-            pyramid_levels: 3,
+            pyramid_levels: 4,
             min_eigenvalue: 10.0,
             min_distance_px: 10.0,
             border_px: 8,

@@ -74,34 +74,34 @@ impl Scratch {
     }
 }
 
-#[allow(clippy::too_many_arguments)] // the buffers are split so they can be borrowed apart
-/// Samples the window centred at (cx, cy) and its central-difference gradients into
-/// `val`, `gx`, `gy`; `false` (nothing written that matters) when the (W+2)² patch plus
-/// the bilinear neighbour does not fit inside `img`, or the centre is not finite.
+/// The three per-window buffers a sampled window fills.
+struct WindowBuf<'a> {
+    val: &'a mut [f32],
+    gx: &'a mut [f32],
+    gy: &'a mut [f32],
+}
+
+/// Samples the window centred at (cx, cy) and its central-difference gradients into `out`.
+/// Returns `false` when the centre is not finite or the (W+2)² patch (plus the bilinear
+/// neighbour) does not fit inside `img` — unless `clamp_border` is set and the centre lies
+/// inside the image, in which case samples beyond the edge repeat the edge pixels. Coarse
+/// levels clamp, so features near the border still get a coarse estimate; the finest level
+/// never does, so a final window is always real image data.
 fn sample_window(
     img: &FloatImage,
     cx: f32,
     cy: f32,
     n: usize,
+    clamp_border: bool,
     patch: &mut [f32],
-    val: &mut [f32],
-    gx: &mut [f32],
-    gy: &mut [f32],
+    out: WindowBuf<'_>,
 ) -> bool {
     if !(cx.is_finite() && cy.is_finite()) {
         return false;
     }
     let ext = (n / 2 + 1) as f32; // patch half-extent: window half + 1 for the gradient
     let (w, h) = (img.width(), img.height());
-    let fx = cx.floor();
-    let fy = cy.floor();
-    // Top-left integer sample and the last one the bilinear weights touch.
-    if fx - ext < 0.0 || fy - ext < 0.0 || fx + ext + 1.0 > (w - 1) as f32 {
-        return false;
-    }
-    if fy + ext + 1.0 > (h - 1) as f32 {
-        return false;
-    }
+    let (fx, fy) = (cx.floor(), cy.floor());
     let (ax, ay) = (cx - fx, cy - fy);
     let (w00, w01, w10, w11) = (
         (1.0 - ax) * (1.0 - ay),
@@ -110,15 +110,41 @@ fn sample_window(
         ax * ay,
     );
     let s = n + 2;
-    let x0 = (fx - ext) as usize;
-    let y0 = (fy - ext) as usize;
     let data = img.data();
-    for r in 0..s {
-        let row0 = &data[(y0 + r) * w + x0..(y0 + r) * w + x0 + s + 1];
-        let row1 = &data[(y0 + r + 1) * w + x0..(y0 + r + 1) * w + x0 + s + 1];
-        let out = &mut patch[r * s..(r + 1) * s];
-        for c in 0..s {
-            out[c] = w00 * row0[c] + w01 * row0[c + 1] + w10 * row1[c] + w11 * row1[c + 1];
+    // Top-left integer sample and the last one the bilinear weights touch.
+    let inside = fx - ext >= 0.0
+        && fy - ext >= 0.0
+        && fx + ext + 1.0 <= (w - 1) as f32
+        && fy + ext + 1.0 <= (h - 1) as f32;
+    if inside {
+        let x0 = (fx - ext) as usize;
+        let y0 = (fy - ext) as usize;
+        for r in 0..s {
+            let row0 = &data[(y0 + r) * w + x0..(y0 + r) * w + x0 + s + 1];
+            let row1 = &data[(y0 + r + 1) * w + x0..(y0 + r + 1) * w + x0 + s + 1];
+            let dst = &mut patch[r * s..(r + 1) * s];
+            for c in 0..s {
+                dst[c] = w00 * row0[c] + w01 * row0[c + 1] + w10 * row1[c] + w11 * row1[c + 1];
+            }
+        }
+    } else {
+        let centre_inside = cx >= 0.0 && cy >= 0.0 && cx <= (w - 1) as f32 && cy <= (h - 1) as f32;
+        if !(clamp_border && centre_inside) {
+            return false;
+        }
+        // The centre is inside, so these integer offsets are small.
+        let (x0, y0) = (fx as i64 - ext as i64, fy as i64 - ext as i64);
+        let cx_of = |i: i64| i.clamp(0, w as i64 - 1) as usize;
+        let cy_of = |i: i64| i.clamp(0, h as i64 - 1) as usize;
+        for r in 0..s {
+            let (ya, yb) = (cy_of(y0 + r as i64), cy_of(y0 + r as i64 + 1));
+            for c in 0..s {
+                let (xa, xb) = (cx_of(x0 + c as i64), cx_of(x0 + c as i64 + 1));
+                patch[r * s + c] = w00 * data[ya * w + xa]
+                    + w01 * data[ya * w + xb]
+                    + w10 * data[yb * w + xa]
+                    + w11 * data[yb * w + xb];
+            }
         }
     }
     for r in 0..n {
@@ -127,9 +153,9 @@ fn sample_window(
         let down = &patch[(r + 2) * s..(r + 3) * s];
         let o = r * n;
         for c in 0..n {
-            val[o + c] = mid[c + 1];
-            gx[o + c] = 0.5 * (mid[c + 2] - mid[c]);
-            gy[o + c] = 0.5 * (down[c + 1] - up[c + 1]);
+            out.val[o + c] = mid[c + 1];
+            out.gx[o + c] = 0.5 * (mid[c + 2] - mid[c]);
+            out.gy[o + c] = 0.5 * (down[c + 1] - up[c + 1]);
         }
     }
     true
@@ -205,32 +231,30 @@ fn track_one(
         let (img_i, img_j) = (from.level(level), to.level(level));
         let finest = level == 0;
         let outcome = 'level: {
-            if !sample_window(
-                img_i,
-                px,
-                py,
-                n,
-                &mut s.patch,
-                &mut s.i_val,
-                &mut s.i_gx,
-                &mut s.i_gy,
-            ) {
+            // A level smaller than a window (the top of a small patch's pyramid) would
+            // only give clamped-border guesses: skip it.
+            let big_enough = |img: &FloatImage| img.width() >= n + 3 && img.height() >= n + 3;
+            if !finest && (!big_enough(img_i) || !big_enough(img_j)) {
+                break 'level LevelOutcome::Lost(LostReason::OutOfImage);
+            }
+            let i_buf = WindowBuf {
+                val: &mut s.i_val,
+                gx: &mut s.i_gx,
+                gy: &mut s.i_gy,
+            };
+            if !sample_window(img_i, px, py, n, !finest, &mut s.patch, i_buf) {
                 break 'level LevelOutcome::Lost(LostReason::OutOfImage);
             }
             let i_mom = moments(&s.i_val);
             let (start_dx, start_dy) = (dx, dy);
             let mut outcome = LevelOutcome::NotConverged;
             for _ in 0..config.max_iterations.max(1) {
-                if !sample_window(
-                    img_j,
-                    px + dx,
-                    py + dy,
-                    n,
-                    &mut s.patch,
-                    &mut s.j_val,
-                    &mut s.j_gx,
-                    &mut s.j_gy,
-                ) {
+                let j_buf = WindowBuf {
+                    val: &mut s.j_val,
+                    gx: &mut s.j_gx,
+                    gy: &mut s.j_gy,
+                };
+                if !sample_window(img_j, px + dx, py + dy, n, !finest, &mut s.patch, j_buf) {
                     outcome = LevelOutcome::Lost(LostReason::OutOfImage);
                     break;
                 }
@@ -291,16 +315,12 @@ fn track_one(
                 return lost(point, reason);
             }
             // Residue at the final position, with α, β of the final windows.
-            if !sample_window(
-                img_j,
-                point.x,
-                point.y,
-                n,
-                &mut s.patch,
-                &mut s.j_val,
-                &mut s.j_gx,
-                &mut s.j_gy,
-            ) {
+            let j_buf = WindowBuf {
+                val: &mut s.j_val,
+                gx: &mut s.j_gx,
+                gy: &mut s.j_gy,
+            };
+            if !sample_window(img_j, point.x, point.y, n, false, &mut s.patch, j_buf) {
                 return lost(point, LostReason::OutOfImage);
             }
             let (alpha, beta) = gain_bias(model, moments(&s.i_val), moments(&s.j_val));
