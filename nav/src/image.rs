@@ -220,46 +220,41 @@ impl FloatImage {
     pub fn downsample(&self) -> FloatImage {
         let (w, h) = (self.width, self.height);
         let (ow, oh) = (w.div_ceil(2), h.div_ceil(2));
-        let mirror = |i: isize, n: usize| -> usize {
-            let n = n as isize;
-            let mut i = i;
-            if n == 1 {
-                return 0;
-            }
-            while i < 0 || i >= n {
-                i = if i < 0 { -i } else { 2 * (n - 1) - i };
-            }
-            i as usize
-        };
-        // Horizontal pass on every row, only at the even columns that survive.
-        let mut horizontal = vec![0.0f32; ow * h];
-        for y in 0..h {
-            let row = &self.data[y * w..(y + 1) * w];
-            let out = &mut horizontal[y * ow..(y + 1) * ow];
-            for (ox, o) in out.iter_mut().enumerate() {
-                let x = 2 * ox;
-                *o = if x >= 2 && x + 2 < w {
-                    (row[x - 2] + row[x + 2]) * 0.0625
-                        + (row[x - 1] + row[x + 1]) * 0.25
-                        + row[x] * 0.375
-                } else {
-                    let t = |k: isize| row[mirror(x as isize + k, w)];
-                    (t(-2) + t(2)) * 0.0625 + (t(-1) + t(1)) * 0.25 + t(0) * 0.375
-                };
-            }
-        }
-        // Vertical pass, only at the even rows.
-        let mut data = vec![0.0f32; ow * oh];
+        // Vertical pass first, on the even rows only and over whole rows (contiguous, so it
+        // vectorises); the strided horizontal pass then touches half the rows.
+        let mut vertical = vec![0.0f32; w * oh];
         for oy in 0..oh {
             let y = 2 * oy as isize;
             let r = |k: isize| {
                 let yy = mirror(y + k, h);
-                &horizontal[yy * ow..(yy + 1) * ow]
+                &self.data[yy * w..(yy + 1) * w]
             };
             let (m2, m1, c, p1, p2) = (r(-2), r(-1), r(0), r(1), r(2));
+            let out = &mut vertical[oy * w..(oy + 1) * w];
+            for (x, o) in out.iter_mut().enumerate() {
+                *o = (m2[x] + p2[x]) * 0.0625 + (m1[x] + p1[x]) * 0.25 + c[x] * 0.375;
+            }
+        }
+        let mut data = vec![0.0f32; ow * oh];
+        for oy in 0..oh {
+            let row = &vertical[oy * w..(oy + 1) * w];
             let out = &mut data[oy * ow..(oy + 1) * ow];
-            for x in 0..ow {
-                out[x] = (m2[x] + p2[x]) * 0.0625 + (m1[x] + p1[x]) * 0.25 + c[x] * 0.375;
+            let edge = |x: usize| {
+                let t = |k: isize| row[mirror(x as isize + k, w)];
+                (t(-2) + t(2)) * 0.0625 + (t(-1) + t(1)) * 0.25 + t(0) * 0.375
+            };
+            // Interior outputs: 2·ox − 2 ≥ 0 and 2·ox + 2 < w.
+            let lo = 1.min(ow);
+            let hi = if w >= 3 { (w - 3) / 2 + 1 } else { 0 }.max(lo);
+            for (ox, o) in out.iter_mut().enumerate().take(lo) {
+                *o = edge(2 * ox);
+            }
+            for (ox, o) in out.iter_mut().enumerate().take(hi).skip(lo) {
+                let t = &row[2 * ox - 2..2 * ox + 3];
+                *o = (t[0] + t[4]) * 0.0625 + (t[1] + t[3]) * 0.25 + t[2] * 0.375;
+            }
+            for (ox, o) in out.iter_mut().enumerate().skip(hi) {
+                *o = edge(2 * ox);
             }
         }
         FloatImage {
@@ -268,6 +263,19 @@ impl FloatImage {
             data,
         }
     }
+}
+
+/// Reflects index `i` into `0..n` (…, 2, 1, 0, 1, 2, …, n−1, n−2, …).
+fn mirror(i: isize, n: usize) -> usize {
+    if n == 1 {
+        return 0;
+    }
+    let n = n as isize;
+    let mut i = i;
+    while i < 0 || i >= n {
+        i = if i < 0 { -i } else { 2 * (n - 1) - i };
+    }
+    i as usize
 }
 
 /// A Gaussian pyramid: level 0 is the image itself, each further level is the previous one

@@ -9,6 +9,7 @@ mod klt_common;
 use klt_common::{Rng, Texture, Warp, quantile};
 use qualnav::image::{GrayImage, Pyramid};
 use qualnav::klt::{Illumination, KltConfig, Point, select_features, track_features};
+use std::sync::OnceLock;
 
 const W: usize = 320;
 const H: usize = 240;
@@ -47,8 +48,43 @@ impl Score {
     }
 }
 
-/// Runs every (gain, bias) combination on the same frames with `model`.
-fn score(model: Illumination, gains: &[f32], biases: &[f32]) -> Score {
+/// One test case: a first frame, the second under gain, bias and a shift, and the shift.
+struct Case {
+    first: GrayImage,
+    second: GrayImage,
+    warp: Warp,
+}
+
+/// Every (gain, bias) combination, rendered once and shared by the tests of this file.
+fn cases() -> &'static [Case] {
+    static CASES: OnceLock<Vec<Case>> = OnceLock::new();
+    CASES.get_or_init(|| {
+        let mut rng = Rng::new(7);
+        let mut cases = Vec::new();
+        for (k, &gain) in GAINS.iter().enumerate() {
+            for (m, &bias) in BIASES.iter().enumerate() {
+                let texture = Texture::new(100 + (k * 2 + m) as u64);
+                // A 1–3 px shift in a random direction.
+                let (len, dir) = (rng.range(1.0, 3.0), rng.range(0.0, std::f32::consts::TAU));
+                let warp = Warp::translation(len * dir.cos(), len * dir.sin());
+                let first = texture.render(W, H, 1.0, 0.0, |x, y| (x, y));
+                let second = texture.render(W, H, gain, bias, |x, y| {
+                    let p = warp.invert(Point::new(x, y));
+                    (p.x, p.y)
+                });
+                cases.push(Case {
+                    first,
+                    second,
+                    warp,
+                });
+            }
+        }
+        cases
+    })
+}
+
+/// Tracks every case with `model`.
+fn score(model: Illumination) -> Score {
     let config = KltConfig {
         illumination: model,
         ..KltConfig::default()
@@ -59,41 +95,29 @@ fn score(model: Illumination, gains: &[f32], biases: &[f32]) -> Score {
         kept: 0,
         errors: Vec::new(),
     };
-    let mut rng = Rng::new(7);
-    for (k, &gain) in gains.iter().enumerate() {
-        for (m, &bias) in biases.iter().enumerate() {
-            let texture = Texture::new(100 + (k * 2 + m) as u64);
-            // A 1–3 px shift in a random direction.
-            let (len, dir) = (rng.range(1.0, 3.0), rng.range(0.0, std::f32::consts::TAU));
-            let warp = Warp::translation(len * dir.cos(), len * dir.sin());
-            let first = texture.render(W, H, 1.0, 0.0, |x, y| (x, y));
-            let second = texture.render(W, H, gain, bias, |x, y| {
-                let p = warp.invert(Point::new(x, y));
-                (p.x, p.y)
-            });
-            let (pa, pb) = (
-                Pyramid::new(&first, config.pyramid_levels),
-                Pyramid::new(&second, config.pyramid_levels),
-            );
-            let points: Vec<Point> = select_features(&pa, &config, 150, &[])
-                .iter()
-                .map(|f| f.point)
-                .collect();
-            for (p, t) in points
-                .iter()
-                .zip(track_features(&config, &pa, &pb, &points, None))
-            {
-                let truth = warp.apply(*p);
-                if !unsaturated(&second, truth, n) {
-                    continue;
-                }
-                s.eligible += 1;
-                if t.status.is_tracked() {
-                    let e = t.point.distance(truth);
-                    s.errors.push(e);
-                    if e <= 0.5 {
-                        s.kept += 1;
-                    }
+    for case in cases() {
+        let (pa, pb) = (
+            Pyramid::new(&case.first, config.pyramid_levels),
+            Pyramid::new(&case.second, config.pyramid_levels),
+        );
+        let points: Vec<Point> = select_features(&pa, &config, 150, &[])
+            .iter()
+            .map(|f| f.point)
+            .collect();
+        for (p, t) in points
+            .iter()
+            .zip(track_features(&config, &pa, &pb, &points, None))
+        {
+            let truth = case.warp.apply(*p);
+            if !unsaturated(&case.second, truth, n) {
+                continue;
+            }
+            s.eligible += 1;
+            if t.status.is_tracked() {
+                let e = t.point.distance(truth);
+                s.errors.push(e);
+                if e <= 0.5 {
+                    s.kept += 1;
                 }
             }
         }
@@ -113,8 +137,8 @@ fn report(name: &str, s: &Score) {
 
 #[test]
 fn gain_bias_tracker_survives_gain_and_bias_changes_the_plain_one_does_not() {
-    let gain_bias = score(Illumination::GainBiasMoments, &GAINS, &BIASES);
-    let plain = score(Illumination::Constant, &GAINS, &BIASES);
+    let gain_bias = score(Illumination::GainBiasMoments);
+    let plain = score(Illumination::Constant);
     report("gain/bias (moments)", &gain_bias);
     report("plain", &plain);
     assert!(gain_bias.eligible >= 300, "too few eligible features");
@@ -131,8 +155,8 @@ fn gain_bias_tracker_survives_gain_and_bias_changes_the_plain_one_does_not() {
 
 #[test]
 fn exact_moment_match_tracks_better_than_the_papers_equations() {
-    let moments = score(Illumination::GainBiasMoments, &GAINS, &BIASES);
-    let paper = score(Illumination::GainBiasPaper, &GAINS, &BIASES);
+    let moments = score(Illumination::GainBiasMoments);
+    let paper = score(Illumination::GainBiasPaper);
     report("gain/bias (moments)", &moments);
     report("gain/bias (paper)", &paper);
     assert!(moments.kept_fraction() >= paper.kept_fraction());

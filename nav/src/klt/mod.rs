@@ -74,7 +74,9 @@ pub struct KltConfig {
     /// Iteration stops when the update is smaller than this, pixels. Default 0.01.
     pub min_displacement_px: f32,
     /// A feature is lost when the mean absolute residue |I − (αJ + β)| over the final
-    /// window exceeds this, intensity levels. Default 10 (KLT's `max_residue`).
+    /// window exceeds this, intensity levels. Default 8, a little under KLT's 10: with α
+    /// and β free, a 7×7 window of smooth texture can fit a wrong place with a residue of
+    /// 6–10, while true matches of clean frames stay near 1 (`nav/tests/klt_robustness.rs`).
     pub max_residue: f32,
     /// A feature is lost when det(Z / (W·W)) falls below this, (intensity/pixel)⁴: the
     /// window has too little texture to solve Z d = e. Default 0.01.
@@ -94,7 +96,7 @@ impl Default for KltConfig {
             border_px: 8,
             max_iterations: 20,
             min_displacement_px: 0.01,
-            max_residue: 10.0,
+            max_residue: 8.0,
             min_determinant: 0.01,
             illumination: Illumination::GainBiasMoments,
         }

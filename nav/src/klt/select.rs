@@ -97,78 +97,86 @@ pub fn select_features(
 }
 
 /// λ_min of Z / (W·W) at every pixel whose window lies `border` inside the image (0 for
-/// the others). Z sums are box filters of the gradient products, done separably.
+/// the others). Z sums are box filters of the gradient products, done separably: a running
+/// vertical sum over whole rows (vectorises), then a running horizontal sum per row.
 fn min_eigenvalue_map(data: &[f32], w: usize, h: usize, n: usize, border: usize) -> Vec<f32> {
     let half = n / 2;
     // Gradients are needed for rows/columns [border − half, w − border + half).
     let (x0, x1) = (border - half, w - border + half);
     let (y0, y1) = (border - half, h - border + half);
-    let cols = x1 - x0;
+    let (cols, rows) = (x1 - x0, y1 - y0);
     // Products g gᵀ, central differences (x0 ≥ 2, so both neighbours exist).
-    let mut gxx = vec![0.0f32; cols * (y1 - y0)];
-    let mut gxy = vec![0.0f32; cols * (y1 - y0)];
-    let mut gyy = vec![0.0f32; cols * (y1 - y0)];
+    let mut gxx = vec![0.0f32; cols * rows];
+    let mut gxy = vec![0.0f32; cols * rows];
+    let mut gyy = vec![0.0f32; cols * rows];
     for y in y0..y1 {
-        let row = &data[y * w..(y + 1) * w];
-        let up = &data[(y - 1) * w..y * w];
-        let down = &data[(y + 1) * w..(y + 2) * w];
+        let left = &data[y * w + x0 - 1..y * w + x1 - 1];
+        let right = &data[y * w + x0 + 1..y * w + x1 + 1];
+        let up = &data[(y - 1) * w + x0..(y - 1) * w + x1];
+        let down = &data[(y + 1) * w + x0..(y + 1) * w + x1];
         let o = (y - y0) * cols;
-        for (i, x) in (x0..x1).enumerate() {
-            let gx = 0.5 * (row[x + 1] - row[x - 1]);
-            let gy = 0.5 * (down[x] - up[x]);
-            gxx[o + i] = gx * gx;
-            gxy[o + i] = gx * gy;
-            gyy[o + i] = gy * gy;
+        let (oxx, oxy, oyy) = (
+            &mut gxx[o..o + cols],
+            &mut gxy[o..o + cols],
+            &mut gyy[o..o + cols],
+        );
+        for i in 0..cols {
+            let gx = 0.5 * (right[i] - left[i]);
+            let gy = 0.5 * (down[i] - up[i]);
+            oxx[i] = gx * gx;
+            oxy[i] = gx * gy;
+            oyy[i] = gy * gy;
         }
     }
-    // Horizontal box sums: output column c sums product columns c..c+n.
     let out_cols = cols - n + 1;
-    let rows = y1 - y0;
-    let hsum = |src: &[f32]| -> Vec<f32> {
-        let mut dst = vec![0.0f32; out_cols * rows];
-        for r in 0..rows {
-            let s = &src[r * cols..(r + 1) * cols];
-            let d = &mut dst[r * out_cols..(r + 1) * out_cols];
-            let mut acc: f32 = s[..n].iter().sum();
-            d[0] = acc;
-            for c in 1..out_cols {
-                acc += s[c + n - 1] - s[c - 1];
-                d[c] = acc;
-            }
-        }
-        dst
-    };
-    let (hxx, hxy, hyy) = (hsum(&gxx), hsum(&gxy), hsum(&gyy));
-    let mut lambda = vec![0.0f32; w * h];
-    let inv = 1.0 / (n * n) as f32;
-    // Vertical box sums, accumulated row by row, then the closed-form smaller eigenvalue
-    // of the symmetric 2×2 matrix [a b; b c].
-    let mut sxx: Vec<f32> = vec![0.0; out_cols];
-    let mut sxy: Vec<f32> = vec![0.0; out_cols];
-    let mut syy: Vec<f32> = vec![0.0; out_cols];
-    for r in 0..n {
-        for c in 0..out_cols {
-            sxx[c] += hxx[r * out_cols + c];
-            sxy[c] += hxy[r * out_cols + c];
-            syy[c] += hyy[r * out_cols + c];
-        }
-    }
     let out_rows = rows - n + 1;
+    let inv = 1.0 / (n * n) as f32;
+    let mut lambda = vec![0.0f32; w * h];
+    // Vertical running sums over n rows, per column.
+    let mut vxx: Vec<f32> = vec![0.0; cols];
+    let mut vxy: Vec<f32> = vec![0.0; cols];
+    let mut vyy: Vec<f32> = vec![0.0; cols];
+    let add_row = |acc: &mut [f32], plane: &[f32], r: usize, sign: f32| {
+        let src = &plane[r * cols..(r + 1) * cols];
+        for (a, &v) in acc.iter_mut().zip(src) {
+            *a += sign * v;
+        }
+    };
+    for r in 0..n {
+        add_row(&mut vxx, &gxx, r, 1.0);
+        add_row(&mut vxy, &gxy, r, 1.0);
+        add_row(&mut vyy, &gyy, r, 1.0);
+    }
     for r in 0..out_rows {
         if r > 0 {
-            let (add, sub) = ((r + n - 1) * out_cols, (r - 1) * out_cols);
-            for c in 0..out_cols {
-                sxx[c] += hxx[add + c] - hxx[sub + c];
-                sxy[c] += hxy[add + c] - hxy[sub + c];
-                syy[c] += hyy[add + c] - hyy[sub + c];
+            for (acc, plane) in [(&mut vxx, &gxx), (&mut vxy, &gxy), (&mut vyy, &gyy)] {
+                let (add, sub) = (
+                    &plane[(r + n - 1) * cols..(r + n) * cols],
+                    &plane[(r - 1) * cols..r * cols],
+                );
+                for ((a, &p), &m) in acc.iter_mut().zip(add).zip(sub) {
+                    *a += p - m;
+                }
             }
         }
+        // Horizontal running sums along the row, then the closed-form smaller eigenvalue
+        // of the symmetric 2×2 matrix [a b; b c].
         let y = border + r;
         let dst = &mut lambda[y * w + border..y * w + border + out_cols];
-        for c in 0..out_cols {
-            let (a, b, cc) = (sxx[c] * inv, sxy[c] * inv, syy[c] * inv);
-            let half_diff = 0.5 * (a - cc);
-            dst[c] = 0.5 * (a + cc) - (half_diff * half_diff + b * b).sqrt();
+        let (mut a, mut b, mut c) = (
+            vxx[..n].iter().sum::<f32>(),
+            vxy[..n].iter().sum::<f32>(),
+            vyy[..n].iter().sum::<f32>(),
+        );
+        for (k, d) in dst.iter_mut().enumerate() {
+            if k > 0 {
+                a += vxx[k + n - 1] - vxx[k - 1];
+                b += vxy[k + n - 1] - vxy[k - 1];
+                c += vyy[k + n - 1] - vyy[k - 1];
+            }
+            let (an, bn, cn) = (a * inv, b * inv, c * inv);
+            let half_diff = 0.5 * (an - cn);
+            *d = 0.5 * (an + cn) - (half_diff * half_diff + bn * bn).sqrt();
         }
     }
     lambda

@@ -74,6 +74,10 @@ impl Scratch {
     }
 }
 
+/// Longest patch row the stack buffer of the fast path holds (windows up to 61×61; larger
+/// ones take the general path).
+const MAX_PATCH_ROW: usize = 64;
+
 /// The three per-window buffers a sampled window fills.
 struct WindowBuf<'a> {
     val: &'a mut [f32],
@@ -116,20 +120,27 @@ fn sample_window(
         && fy - ext >= 0.0
         && fx + ext + 1.0 <= (w - 1) as f32
         && fy + ext + 1.0 <= (h - 1) as f32;
-    if inside {
+    if inside && s < MAX_PATCH_ROW {
         let x0 = (fx - ext) as usize;
         let y0 = (fy - ext) as usize;
+        // Bilinear weights are the same for every sample of the window: blend the two
+        // source rows, then neighbouring columns.
+        let mut blended = [0.0f32; MAX_PATCH_ROW];
+        let blended = &mut blended[..s + 1];
         for r in 0..s {
             let row0 = &data[(y0 + r) * w + x0..(y0 + r) * w + x0 + s + 1];
             let row1 = &data[(y0 + r + 1) * w + x0..(y0 + r + 1) * w + x0 + s + 1];
+            for ((b, &a0), &a1) in blended.iter_mut().zip(row0).zip(row1) {
+                *b = a0 + ay * (a1 - a0);
+            }
             let dst = &mut patch[r * s..(r + 1) * s];
-            for c in 0..s {
-                dst[c] = w00 * row0[c] + w01 * row0[c + 1] + w10 * row1[c] + w11 * row1[c + 1];
+            for (d, pair) in dst.iter_mut().zip(blended.windows(2)) {
+                *d = pair[0] + ax * (pair[1] - pair[0]);
             }
         }
     } else {
         let centre_inside = cx >= 0.0 && cy >= 0.0 && cx <= (w - 1) as f32 && cy <= (h - 1) as f32;
-        if !(clamp_border && centre_inside) {
+        if !inside && (!clamp_border || !centre_inside) {
             return false;
         }
         // The centre is inside, so these integer offsets are small.
@@ -161,13 +172,69 @@ fn sample_window(
     true
 }
 
-/// Mean and variance of a window.
+/// Convergence threshold on coarse pyramid levels, pixels of that level.
+const COARSE_MIN_DISPLACEMENT_PX: f32 = 0.05;
+
+/// Accumulation lanes: independent partial sums let the compiler vectorise the short
+/// window loops instead of waiting on one floating-point add chain.
+const LANES: usize = 8;
+
+/// Mean, variance and mean square of a window. Values are shifted by the centre sample
+/// before squaring so the one-pass variance does not cancel catastrophically.
 fn moments(v: &[f32]) -> (f32, f32, f32) {
+    let shift = v[v.len() / 2];
+    let (mut s1, mut s2) = ([0.0f32; LANES], [0.0f32; LANES]);
+    let chunks = v.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        for l in 0..LANES {
+            let d = chunk[l] - shift;
+            s1[l] += d;
+            s2[l] += d * d;
+        }
+    }
+    let (mut t1, mut t2) = (s1.iter().sum::<f32>(), s2.iter().sum::<f32>());
+    for &x in rest {
+        let d = x - shift;
+        t1 += d;
+        t2 += d * d;
+    }
     let inv = 1.0 / v.len() as f32;
-    let mean = v.iter().sum::<f32>() * inv;
-    let var = v.iter().map(|&x| (x - mean) * (x - mean)).sum::<f32>() * inv;
-    // E(x²) = var + mean², computed from the centred sum for accuracy.
+    let mean_shifted = t1 * inv;
+    let var = (t2 * inv - mean_shifted * mean_shifted).max(0.0);
+    let mean = mean_shifted + shift;
     (mean, var, var + mean * mean)
+}
+
+/// Z = Σ g gᵀ and e = Σ g [I − (αJ + β)] with g = ½ ∂[I + αJ]/∂x (§III-A), as
+/// [Zxx, Zxy, Zyy, ex, ey].
+fn normal_equations(s: &Scratch, alpha: f32, beta: f32) -> [f32; 5] {
+    let m = s.n * s.n;
+    let mut acc = [[0.0f32; LANES]; 5];
+    let mut k = 0;
+    let term = |k: usize| {
+        let gx = 0.5 * (s.i_gx[k] + alpha * s.j_gx[k]);
+        let gy = 0.5 * (s.i_gy[k] + alpha * s.j_gy[k]);
+        let diff = s.i_val[k] - (alpha * s.j_val[k] + beta);
+        [gx * gx, gx * gy, gy * gy, gx * diff, gy * diff]
+    };
+    while k + LANES <= m {
+        for l in 0..LANES {
+            let t = term(k + l);
+            for (a, v) in acc.iter_mut().zip(t) {
+                a[l] += v;
+            }
+        }
+        k += LANES;
+    }
+    let mut out = acc.map(|a| a.iter().sum::<f32>());
+    while k < m {
+        for (o, v) in out.iter_mut().zip(term(k)) {
+            *o += v;
+        }
+        k += 1;
+    }
+    out
 }
 
 /// Gain α and bias β with I ≈ αJ + β over the window (§III-A), from the moments of I and J.
@@ -219,7 +286,10 @@ fn track_one(
     }
     let n = s.n;
     let model = config.illumination;
-    let min_step2 = config.min_displacement_px * config.min_displacement_px;
+    let min_step = config.min_displacement_px;
+    // A coarse level only has to land in the basin of the next finer one (several pixels
+    // wide), so it stops at a looser step; the finest level decides the accuracy.
+    let coarse_min_step = min_step.max(COARSE_MIN_DISPLACEMENT_PX);
     let npix = (n * n) as f32;
     // Displacement d = q − p, carried from level to level (×2 per finer level).
     let top_scale = (1u32 << (levels - 1)) as f32;
@@ -258,19 +328,11 @@ fn track_one(
                     outcome = LevelOutcome::Lost(LostReason::OutOfImage);
                     break;
                 }
-                let (alpha, beta) = gain_bias(model, i_mom, moments(&s.j_val));
-                let (mut zxx, mut zxy, mut zyy, mut ex, mut ey) = (0.0, 0.0, 0.0, 0.0, 0.0);
-                for k in 0..n * n {
-                    // g = ½ ∂[I + αJ]/∂x, e = Σ g [I − (αJ + β)]  (§III-A)
-                    let gx = 0.5 * (s.i_gx[k] + alpha * s.j_gx[k]);
-                    let gy = 0.5 * (s.i_gy[k] + alpha * s.j_gy[k]);
-                    let diff = s.i_val[k] - (alpha * s.j_val[k] + beta);
-                    zxx += gx * gx;
-                    zxy += gx * gy;
-                    zyy += gy * gy;
-                    ex += gx * diff;
-                    ey += gy * diff;
-                }
+                let (alpha, beta) = match model {
+                    Illumination::Constant => (1.0, 0.0),
+                    _ => gain_bias(model, i_mom, moments(&s.j_val)),
+                };
+                let [zxx, zxy, zyy, ex, ey] = normal_equations(s, alpha, beta);
                 let det = zxx * zyy - zxy * zxy;
                 let textured = det / (npix * npix) >= config.min_determinant; // false for NaN
                 if !textured {
@@ -286,7 +348,8 @@ fn track_one(
                 }
                 dx += step_x;
                 dy += step_y;
-                if step_x * step_x + step_y * step_y < min_step2 {
+                let stop = if finest { min_step } else { coarse_min_step };
+                if step_x * step_x + step_y * step_y < stop * stop {
                     outcome = LevelOutcome::Converged;
                     break;
                 }

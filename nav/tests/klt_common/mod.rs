@@ -66,7 +66,7 @@ impl Texture {
     }
 
     /// A `width × height` float frame whose pixel (x, y) is the mean of the texture over
-    /// the pixel's square, mapped through `texture_from_image` (area sampling with 4×4
+    /// the pixel's square, mapped through `texture_from_image` (area sampling with 3×3
     /// sub-samples; exact in spirit for the affine warps the tests use).
     pub fn render_f32(
         &self,
@@ -74,7 +74,7 @@ impl Texture {
         height: usize,
         texture_from_image: impl Fn(f32, f32) -> (f32, f32),
     ) -> Vec<f32> {
-        const SS: usize = 4;
+        const SS: usize = 3;
         let mut out = Vec::with_capacity(width * height);
         for y in 0..height {
             for x in 0..width {

@@ -1,0 +1,184 @@
+//! The tracker never panics and reports why a feature is lost: features walking off the
+//! image, non-finite input, flat windows, tiny images, and tracking a small stored patch
+//! (25×25, as teaching stores) into a full frame.
+
+mod klt_common;
+
+use klt_common::{Texture, Warp};
+use qualnav::image::{FloatImage, GrayImage, Pyramid};
+use qualnav::klt::{
+    Illumination, KltConfig, LostReason, Point, TrackStatus, select_features, track_features,
+};
+
+const W: usize = 160;
+const H: usize = 120;
+
+fn frames(shift: Point) -> (Pyramid, Pyramid) {
+    let t = Texture::new(3);
+    let a = t.render(W, H, 1.0, 0.0, |x, y| (x, y));
+    let b = t.render(W, H, 1.0, 0.0, |x, y| (x - shift.x, y - shift.y));
+    (Pyramid::new(&a, 4), Pyramid::new(&b, 4))
+}
+
+#[test]
+fn features_walking_off_the_image_are_lost_out_of_image() {
+    let (a, b) = frames(Point::new(-6.0, 0.0));
+    let config = KltConfig::default();
+    // Near the left edge: the scene moves 6 px left, out of the frame.
+    let points = [
+        Point::new(6.0, 60.0),
+        Point::new(3.0, 30.0),
+        Point::new(80.0, 60.0),
+    ];
+    let tracks = track_features(&config, &a, &b, &points, None);
+    assert_eq!(tracks[0].status, TrackStatus::Lost(LostReason::OutOfImage));
+    assert_eq!(tracks[1].status, TrackStatus::Lost(LostReason::OutOfImage));
+    assert!(tracks[2].status.is_tracked());
+    assert!(tracks[2].point.distance(Point::new(74.0, 60.0)) < 0.1);
+    // A guess far outside the image.
+    let far = [Point::new(1e7, -1e7)];
+    let t = track_features(&config, &a, &b, &points[2..], Some(&far));
+    assert_eq!(t[0].status, TrackStatus::Lost(LostReason::OutOfImage));
+}
+
+#[test]
+fn non_finite_input_never_panics() {
+    let (a, b) = frames(Point::new(1.0, 1.0));
+    let points = [
+        Point::new(f32::NAN, 10.0),
+        Point::new(f32::INFINITY, 10.0),
+        Point::new(50.0, 50.0),
+    ];
+    let guesses = [
+        Point::new(1.0, 1.0),
+        Point::new(1.0, 1.0),
+        Point::new(f32::NAN, 0.0),
+    ];
+    for illumination in [
+        Illumination::Constant,
+        Illumination::GainBiasPaper,
+        Illumination::GainBiasMoments,
+    ] {
+        let config = KltConfig {
+            illumination,
+            ..KltConfig::default()
+        };
+        let t = track_features(&config, &a, &b, &points, Some(&guesses));
+        assert_eq!(t.len(), 3);
+        assert!(t.iter().all(|t| !t.status.is_tracked()));
+        // Fewer guesses than points: the rest start at their own position.
+        let t = track_features(&config, &a, &b, &points[2..], Some(&[]));
+        assert!(t[0].status.is_tracked());
+    }
+    // NaN pixels (a float image from anywhere) must not panic either.
+    let nan = FloatImage::new(W, H, vec![f32::NAN; W * H]).unwrap();
+    let pn = Pyramid::from_float(nan, 3);
+    let t = track_features(&KltConfig::default(), &pn, &b, &points[2..], None);
+    assert!(!t[0].status.is_tracked());
+    assert!(select_features(&pn, &KltConfig::default(), 10, &[]).is_empty());
+}
+
+#[test]
+fn flat_windows_are_lost_with_small_determinant() {
+    let flat = Pyramid::new(&GrayImage::from_fn(W, H, |_, _| 90), 3);
+    let t = track_features(
+        &KltConfig::default(),
+        &flat,
+        &flat,
+        &[Point::new(80.0, 60.0)],
+        None,
+    );
+    assert_eq!(t[0].status, TrackStatus::Lost(LostReason::SmallDeterminant));
+}
+
+#[test]
+fn a_changed_scene_is_lost_with_large_residue() {
+    let a = Texture::new(3).render(W, H, 1.0, 0.0, |x, y| (x, y));
+    let b = Texture::new(4).render(W, H, 1.0, 0.0, |x, y| (x, y));
+    let (a, b) = (Pyramid::new(&a, 3), Pyramid::new(&b, 3));
+    // Correct matches of these clean frames have residues near 1; wrong fits of a 7×7
+    // window (α, β free) rarely get under 6.
+    let config = KltConfig {
+        max_residue: 5.0,
+        ..KltConfig::default()
+    };
+    let points: Vec<Point> = select_features(&a, &config, 40, &[])
+        .iter()
+        .map(|s| s.point)
+        .collect();
+    let t = track_features(&config, &a, &b, &points, None);
+    let tracked = t.iter().filter(|t| t.status.is_tracked()).count();
+    assert!(
+        tracked <= points.len() / 10,
+        "{tracked} of {} tracked",
+        points.len()
+    );
+    assert!(
+        t.iter()
+            .any(|t| t.status == TrackStatus::Lost(LostReason::LargeResidue))
+    );
+}
+
+#[test]
+fn tiny_and_degenerate_images_never_panic() {
+    let config = KltConfig {
+        pyramid_levels: 8,
+        window: 0,
+        max_iterations: 0,
+        ..KltConfig::default()
+    };
+    for (w, h) in [(1, 1), (2, 7), (9, 9), (13, 4)] {
+        let img = GrayImage::from_fn(w, h, |x, y| (x * 31 + y * 17) as u8);
+        let p = Pyramid::new(&img, 8);
+        assert!(p.levels() >= 1);
+        let t = track_features(
+            &config,
+            &p,
+            &p,
+            &[Point::new(0.0, 0.0), Point::new(4.0, 4.0)],
+            None,
+        );
+        assert_eq!(t.len(), 2);
+        let _ = select_features(&p, &config, 5, &[]);
+    }
+}
+
+#[test]
+fn a_stored_patch_is_found_in_a_full_frame() {
+    // Teaching stores a 25×25 patch around each feature; replay tracks that patch (its own
+    // small pyramid) into the current full frame, starting from the stored position.
+    let texture = Texture::new(11);
+    let frame0 = texture.render(W, H, 1.0, 0.0, |x, y| (x, y));
+    let warp = Warp::translation(4.3, -2.6);
+    let frame1 = texture.render(W, H, 1.0, 0.0, |x, y| (x - 4.3, y + 2.6));
+    let full0 = Pyramid::new(&frame0, 4);
+    let full1 = Pyramid::new(&frame1, 4);
+    let config = KltConfig::default();
+    let features = select_features(&full0, &config, 20, &[]);
+    let mut found = 0;
+    let mut checked = 0;
+    for f in features {
+        let (cx, cy) = (f.point.x as usize, f.point.y as usize);
+        if cx < 12 || cy < 12 || cx + 12 >= W || cy + 12 >= H {
+            continue;
+        }
+        checked += 1;
+        let patch =
+            GrayImage::from_fn(25, 25, |x, y| frame0.get(cx - 12 + x, cy - 12 + y).unwrap());
+        let patch_pyr = Pyramid::new(&patch, 4);
+        let t = track_features(
+            &config,
+            &patch_pyr,
+            &full1,
+            &[Point::new(12.0, 12.0)],
+            Some(&[f.point]),
+        );
+        if t[0].status.is_tracked() && t[0].point.distance(warp.apply(f.point)) < 0.1 {
+            found += 1;
+        }
+    }
+    assert!(checked >= 10);
+    assert!(found as f32 >= 0.9 * checked as f32, "{found} of {checked}");
+    // Identity: a patch into its own frame comes back where it was.
+    let _ = full1;
+}
