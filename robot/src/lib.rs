@@ -10,6 +10,7 @@
 pub mod camera;
 pub mod clock;
 pub mod p3at;
+pub mod run;
 pub mod safety;
 pub mod teleop;
 pub mod transport;
