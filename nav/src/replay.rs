@@ -39,7 +39,7 @@ use crate::control::{
     self, Command, ControlConfig, Turn, Vote, VoteCount, normalized, violation_px,
 };
 use crate::drive::{Frame, Velocity};
-use crate::image::{GrayImage, Pyramid};
+use crate::image::{FloatImage, GrayImage, Pyramid};
 use crate::klt::{KltConfig, Point, track_features};
 use crate::route::{Route, RouteError};
 
@@ -70,6 +70,16 @@ pub struct ReplayConfig {
     pub resume_fraction: f32,
     /// Stopped for longer than this, seconds, the replayer is lost for good. Default 10 s.
     pub lost_timeout_s: f64,
+    /// Stopping threshold of the tracker when a stored patch is matched at a segment
+    /// start, pixels. Correspondence is established once per segment and every later
+    /// track inherits its error, so it is refined further than frame-to-frame tracking.
+    /// Default 0.001 px.
+    pub acquire_min_displacement_px: f32,
+    /// A stored patch counts as found only if its normalized cross-correlation with the
+    /// image around the tracked position, over the whole patch, reaches this. The 7×7
+    /// tracking window with its gain/bias model fits almost any smooth patch; the 25×25
+    /// patch is what tells the right place from a wrong one. Default 0.8.
+    pub acquire_min_ncc: f32,
     /// Horizontal offsets, pixels, tried at a segment start when the predicted positions
     /// find too few features. Default ±8, ±16, ±24 px.
     pub acquire_search_px: Vec<f32>,
@@ -87,6 +97,8 @@ impl Default for ReplayConfig {
             acquire_fraction: 0.5,
             resume_fraction: 0.7,
             lost_timeout_s: 10.0,
+            acquire_min_displacement_px: 0.001,
+            acquire_min_ncc: 0.8,
             acquire_search_px: vec![-8.0, 8.0, -16.0, 16.0, -24.0, 24.0],
         }
     }
@@ -223,7 +235,9 @@ pub struct Replayer {
     state: ReplayState,
     frames: u64,
     last_time_s: f64,
-    previous: Option<Pyramid>,
+    /// Pyramids of the last `milestone_rise_frames` frames, oldest first (the last one is
+    /// the previous frame): the next segment is acquired in the frame of the MSE minimum.
+    history: VecDeque<Pyramid>,
     /// Patch pyramids of the current segment's stored features (built at its start).
     patches: Vec<Pyramid>,
     /// Last known position of every stored feature of the segment (for re-acquiring).
@@ -279,7 +293,7 @@ impl Replayer {
             state: ReplayState::Driving,
             frames: 0,
             last_time_s: f64::NEG_INFINITY,
-            previous: None,
+            history: VecDeque::new(),
             patches: Vec::new(),
             last_known: Vec::new(),
             active: Vec::new(),
@@ -360,13 +374,21 @@ impl Replayer {
                     } else {
                         self.enter_segment(self.segment + 1);
                         acquired = true;
-                        self.acquire_at_segment_start(&pyramid, frame.time_s);
+                        // The robot was at the milestone — where the next segment's first
+                        // image was taught — at the MSE minimum, `rises` frames ago:
+                        // establish correspondence there, then catch up frame by frame.
+                        let history = std::mem::take(&mut self.history);
+                        let skip = history.len().saturating_sub(self.rises);
+                        let mut frames: Vec<&Pyramid> = history.iter().skip(skip).collect();
+                        frames.push(&pyramid);
+                        self.acquire_at_segment_start(&frames, frame.time_s);
+                        self.history = history;
                     }
                 }
             }
             ReplayState::Driving => {
                 acquired = true;
-                self.acquire_at_segment_start(&pyramid, frame.time_s);
+                self.acquire_at_segment_start(&[&pyramid], frame.time_s);
             }
             ReplayState::OccludedStopped => {
                 acquired = true;
@@ -374,7 +396,10 @@ impl Replayer {
             }
             ReplayState::Finished | ReplayState::Lost => unreachable!("handled above"),
         }
-        self.previous = Some(pyramid);
+        self.history.push_back(pyramid);
+        while self.history.len() > self.config.milestone_rise_frames {
+            self.history.pop_front();
+        }
         Ok(self.decision(frame_index, frame.time_s, acquired, milestone))
     }
 
@@ -409,10 +434,15 @@ impl Replayer {
     fn find_patches(&self, pyramid: &Pyramid, guesses: &[Point]) -> Vec<Active> {
         let half = (self.route.settings.patch_size / 2) as f32;
         let center = [Point::new(half, half)];
+        let mut klt = self.config.klt.clone();
+        klt.min_displacement_px = klt
+            .min_displacement_px
+            .min(self.config.acquire_min_displacement_px);
+        klt.max_iterations = klt.max_iterations.max(50);
         let mut found = Vec::new();
         for (index, (patch, guess)) in self.patches.iter().zip(guesses).enumerate() {
             let track = track_features(
-                &self.config.klt,
+                &klt,
                 patch,
                 pyramid,
                 &center,
@@ -420,6 +450,8 @@ impl Replayer {
             );
             if let Some(t) = track.first()
                 && t.status.is_tracked()
+                && patch_ncc(patch.level(0), pyramid.level(0), t.point)
+                    .is_some_and(|ncc| ncc >= self.config.acquire_min_ncc)
             {
                 found.push(Active {
                     index,
@@ -431,9 +463,12 @@ impl Replayer {
         found
     }
 
-    fn acquire_at_segment_start(&mut self, pyramid: &Pyramid, time_s: f64) {
+    /// Finds the segment's stored features in `frames[0]` and tracks them through the
+    /// rest of `frames` (the last is the current frame).
+    fn acquire_at_segment_start(&mut self, frames: &[&Pyramid], time_s: f64) {
         let stored = self.patches.len();
         let needed = self.acquire_threshold(stored);
+        let pyramid = frames[0];
         let mut best = self.find_patches(pyramid, &self.last_known);
         if best.len() < needed {
             for &dx in &self.config.acquire_search_px {
@@ -450,6 +485,19 @@ impl Replayer {
                     break;
                 }
             }
+        }
+        for pair in frames.windows(2) {
+            let points: Vec<Point> = best.iter().map(|a| a.current).collect();
+            let tracks = track_features(&self.config.klt, pair[0], pair[1], &points, None);
+            best = best
+                .into_iter()
+                .zip(tracks)
+                .filter(|(_, t)| t.status.is_tracked())
+                .map(|(mut a, t)| {
+                    a.current = t.point;
+                    a
+                })
+                .collect();
         }
         if best.len() >= needed {
             self.activate(best);
@@ -513,7 +561,7 @@ impl Replayer {
 
     /// Tracks the active features into the new frame and updates the rise count.
     fn track(&mut self, pyramid: &Pyramid) {
-        let Some(previous) = self.previous.as_ref() else {
+        let Some(previous) = self.history.back() else {
             return;
         };
         let points: Vec<Point> = self.active.iter().map(|a| a.current).collect();
@@ -648,6 +696,34 @@ impl Replayer {
             milestone,
         }
     }
+}
+
+/// Normalized cross-correlation between a stored patch and the same-size window of
+/// `image` centred on `at` (bilinear); `None` if the window leaves the image or either
+/// side is flat.
+fn patch_ncc(patch: &FloatImage, image: &FloatImage, at: Point) -> Option<f32> {
+    let (w, h) = (patch.width(), patch.height());
+    let (hx, hy) = ((w / 2) as f32, (h / 2) as f32);
+    let n = (w * h) as f64;
+    let (mut sp, mut si, mut spp, mut sii, mut spi) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for j in 0..h {
+        for i in 0..w {
+            let p = f64::from(patch.data()[j * w + i]);
+            let v = f64::from(image.bilinear(at.x - hx + i as f32, at.y - hy + j as f32)?);
+            sp += p;
+            si += v;
+            spp += p * p;
+            sii += v * v;
+            spi += p * v;
+        }
+    }
+    let cov = spi - sp * si / n;
+    let var_p = spp - sp * sp / n;
+    let var_i = sii - si * si / n;
+    if var_p <= 1e-6 || var_i <= 1e-6 {
+        return None;
+    }
+    Some((cov / (var_p * var_i).sqrt()) as f32)
 }
 
 /// Median of the values (0 for none); reorders `values`.
