@@ -6,6 +6,7 @@
 use clap::{Parser, Subcommand};
 
 // --- subcommand modules (one line each) ---
+mod track;
 
 /// Teach-and-replay qualitative visual navigation (Chen & Birchfield, ICRA 2006).
 #[derive(Parser)]
@@ -18,6 +19,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     // --- subcommands (one variant each) ---
+    Track(track::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -25,5 +27,6 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         // --- dispatch (one arm each) ---
+        Command::Track(args) => track::run(args),
     }
 }
