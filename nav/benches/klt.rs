@@ -3,18 +3,90 @@
 //! features across the pair with 3 pyramid levels, gain/bias on, pyramid building of both
 //! frames included (target ≤ 0.35 ms median).
 //!
+//! Each benchmark is measured twice: wall-clock time (criterion's default) and the
+//! thread's CPU time (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`), which stays meaningful
+//! when other processes share the cores.
+//!
 //! Run: `cargo bench -p qualnav --bench klt`
 
 #[path = "../tests/klt_common/mod.rs"]
 mod klt_common;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use klt_common::Texture;
-use qualnav::image::Pyramid;
+use qualnav::image::{GrayImage, Pyramid};
 use qualnav::klt::{Illumination, KltConfig, Point, select_features, track_features};
 use std::hint::black_box;
 
-fn bench(c: &mut Criterion) {
+/// CPU time of the calling thread, in nanoseconds.
+struct ThreadCpuTime;
+
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the clock id is a constant.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+struct NanosFormatter;
+
+impl ValueFormatter for NanosFormatter {
+    fn scale_values(&self, typical: f64, values: &mut [f64]) -> &'static str {
+        let (factor, unit) = if typical < 1e3 {
+            (1.0, "ns")
+        } else if typical < 1e6 {
+            (1e-3, "µs")
+        } else {
+            (1e-6, "ms")
+        };
+        values.iter_mut().for_each(|v| *v *= factor);
+        unit
+    }
+    fn scale_throughputs(&self, _: f64, _: &Throughput, values: &mut [f64]) -> &'static str {
+        values.iter_mut().for_each(|v| *v *= 1.0);
+        "elem/ns"
+    }
+    fn scale_for_machines(&self, _: &mut [f64]) -> &'static str {
+        "ns"
+    }
+}
+
+impl Measurement for ThreadCpuTime {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, start: u64) -> u64 {
+        thread_cpu_ns() - start
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &NanosFormatter
+    }
+}
+
+struct Setup {
+    first: GrayImage,
+    second: GrayImage,
+    config: KltConfig,
+    points: Vec<Point>,
+}
+
+fn setup() -> Setup {
     let texture = Texture::new(42);
     let first = texture.render(320, 240, 1.0, 0.0, |x, y| (x, y));
     let second = texture.render(320, 240, 1.0, 0.0, |x, y| (x - 1.3, y + 0.7));
@@ -23,31 +95,58 @@ fn bench(c: &mut Criterion) {
         illumination: Illumination::GainBiasMoments,
         ..KltConfig::default()
     };
-    let base = Pyramid::new(&first, 1);
-    c.bench_function("select_50_320x240", |b| {
-        b.iter(|| select_features(black_box(&base), &config, 50, &[]))
-    });
-    let points: Vec<Point> = select_features(&base, &config, 50, &[])
+    let points: Vec<Point> = select_features(&Pyramid::new(&first, 1), &config, 50, &[])
         .iter()
         .map(|s| s.point)
         .collect();
     assert_eq!(points.len(), 50);
-    c.bench_function("track_50_320x240_3_levels_gain_bias_with_pyramids", |b| {
-        b.iter(|| {
-            let from = Pyramid::new(black_box(&first), 3);
-            let to = Pyramid::new(black_box(&second), 3);
-            track_features(&config, &from, &to, &points, None)
-        })
+    Setup {
+        first,
+        second,
+        config,
+        points,
+    }
+}
+
+fn run<M: Measurement + 'static>(c: &mut Criterion<M>, clock: &str, s: &Setup) {
+    let config = &s.config;
+    let base = Pyramid::new(&s.first, 1);
+    c.bench_function(&format!("{clock}/select_50_320x240"), |b| {
+        b.iter(|| select_features(black_box(&base), config, 50, &[]))
     });
-    let from = Pyramid::new(&first, 3);
-    let to = Pyramid::new(&second, 3);
-    c.bench_function("track_50_320x240_3_levels_gain_bias_tracking_only", |b| {
-        b.iter(|| track_features(&config, black_box(&from), black_box(&to), &points, None))
-    });
-    c.bench_function("pyramid_320x240_3_levels", |b| {
-        b.iter(|| Pyramid::new(black_box(&first), 3))
+    c.bench_function(
+        &format!("{clock}/track_50_320x240_3_levels_gain_bias_with_pyramids"),
+        |b| {
+            b.iter(|| {
+                let from = Pyramid::new(black_box(&s.first), 3);
+                let to = Pyramid::new(black_box(&s.second), 3);
+                track_features(config, &from, &to, &s.points, None)
+            })
+        },
+    );
+    let from = Pyramid::new(&s.first, 3);
+    let to = Pyramid::new(&s.second, 3);
+    c.bench_function(
+        &format!("{clock}/track_50_320x240_3_levels_gain_bias_tracking_only"),
+        |b| b.iter(|| track_features(config, black_box(&from), black_box(&to), &s.points, None)),
+    );
+    c.bench_function(&format!("{clock}/pyramid_320x240_3_levels"), |b| {
+        b.iter(|| Pyramid::new(black_box(&s.first), 3))
     });
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+fn wall(c: &mut Criterion<WallTime>) {
+    run(c, "wall", &setup());
+}
+
+fn cpu(c: &mut Criterion<ThreadCpuTime>) {
+    run(c, "thread_cpu", &setup());
+}
+
+criterion_group!(wall_benches, wall);
+criterion_group! {
+    name = cpu_benches;
+    config = Criterion::default().with_measurement(ThreadCpuTime);
+    targets = cpu
+}
+criterion_main!(wall_benches, cpu_benches);

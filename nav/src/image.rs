@@ -220,9 +220,15 @@ impl FloatImage {
     pub fn downsample(&self) -> FloatImage {
         let (w, h) = (self.width, self.height);
         let (ow, oh) = (w.div_ceil(2), h.div_ceil(2));
-        // Vertical pass first, on the even rows only and over whole rows (contiguous, so it
-        // vectorises); the strided horizontal pass then touches half the rows.
-        let mut vertical = vec![0.0f32; w * oh];
+        // Per output row: the vertical pass over the whole source row (contiguous, so it
+        // vectorises) into one row buffer, then the horizontal pass on that row. Splitting
+        // the row into even and odd samples makes the 5-tap kernel at the even positions
+        // contiguous arithmetic too: out[i] = (e[i−1] + e[i+1])/16 + (o[i−1] + o[i])/4 +
+        // 3/8·e[i].
+        let mut data = vec![0.0f32; ow * oh];
+        let mut vertical = vec![0.0f32; w];
+        let mut even = vec![0.0f32; ow];
+        let mut odd = vec![0.0f32; w / 2];
         for oy in 0..oh {
             let y = 2 * oy as isize;
             let r = |k: isize| {
@@ -230,31 +236,36 @@ impl FloatImage {
                 &self.data[yy * w..(yy + 1) * w]
             };
             let (m2, m1, c, p1, p2) = (r(-2), r(-1), r(0), r(1), r(2));
-            let out = &mut vertical[oy * w..(oy + 1) * w];
-            for (x, o) in out.iter_mut().enumerate() {
+            for (x, o) in vertical.iter_mut().enumerate() {
                 *o = (m2[x] + p2[x]) * 0.0625 + (m1[x] + p1[x]) * 0.25 + c[x] * 0.375;
             }
-        }
-        let mut data = vec![0.0f32; ow * oh];
-        for oy in 0..oh {
-            let row = &vertical[oy * w..(oy + 1) * w];
+            let row = &vertical[..];
             let out = &mut data[oy * ow..(oy + 1) * ow];
+            for (i, e) in even.iter_mut().enumerate() {
+                *e = row[2 * i];
+            }
+            for (i, o) in odd.iter_mut().enumerate() {
+                *o = row[2 * i + 1];
+            }
+            // Interior outputs 1..=last have all five taps inside the row (2·last + 2 ≤ w − 1).
+            let last = if w >= 5 { (w - 3) / 2 } else { 0 };
+            if last >= 1 {
+                let (e_m, e_c, e_p) = (&even[..last], &even[1..last + 1], &even[2..last + 2]);
+                let (o_m, o_c) = (&odd[..last], &odd[1..last + 1]);
+                for (k, o) in out[1..last + 1].iter_mut().enumerate() {
+                    *o = (e_m[k] + e_p[k]) * 0.0625 + (o_m[k] + o_c[k]) * 0.25 + e_c[k] * 0.375;
+                }
+            }
+            // Border outputs (and every output of rows too short for the interior).
             let edge = |x: usize| {
                 let t = |k: isize| row[mirror(x as isize + k, w)];
                 (t(-2) + t(2)) * 0.0625 + (t(-1) + t(1)) * 0.25 + t(0) * 0.375
             };
-            // Interior outputs: 2·ox − 2 ≥ 0 and 2·ox + 2 < w.
-            let lo = 1.min(ow);
-            let hi = if w >= 3 { (w - 3) / 2 + 1 } else { 0 }.max(lo);
-            for (ox, o) in out.iter_mut().enumerate().take(lo) {
-                *o = edge(2 * ox);
-            }
-            for (ox, o) in out.iter_mut().enumerate().take(hi).skip(lo) {
-                let t = &row[2 * ox - 2..2 * ox + 3];
-                *o = (t[0] + t[4]) * 0.0625 + (t[1] + t[3]) * 0.25 + t[2] * 0.375;
-            }
-            for (ox, o) in out.iter_mut().enumerate().skip(hi) {
-                *o = edge(2 * ox);
+            let interior = 1..last + 1;
+            for (ox, o) in out.iter_mut().enumerate() {
+                if !interior.contains(&ox) {
+                    *o = edge(2 * ox);
+                }
             }
         }
         FloatImage {
@@ -322,5 +333,115 @@ impl Pyramid {
     /// Level `i` (0 = full size). Panics if `i >= self.levels()`.
     pub fn level(&self, i: usize) -> &FloatImage {
         &self.levels[i]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pseudo_random(width: usize, height: usize, seed: u32) -> FloatImage {
+        let mut state = seed.wrapping_mul(2_654_435_761).max(1);
+        let data = (0..width * height)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                (state % 256) as f32
+            })
+            .collect();
+        FloatImage::new(width, height, data).unwrap()
+    }
+
+    /// The 2-D binomial blur written directly, sampled at even pixels.
+    fn naive_downsample(img: &FloatImage) -> FloatImage {
+        let k = [1.0, 4.0, 6.0, 4.0, 1.0].map(|v: f32| v / 16.0);
+        let (w, h) = (img.width(), img.height());
+        let (ow, oh) = (w.div_ceil(2), h.div_ceil(2));
+        let mut data = Vec::new();
+        for oy in 0..oh {
+            for ox in 0..ow {
+                let mut acc = 0.0;
+                for (j, kj) in k.iter().enumerate() {
+                    for (i, ki) in k.iter().enumerate() {
+                        let x = mirror(2 * ox as isize + i as isize - 2, w);
+                        let y = mirror(2 * oy as isize + j as isize - 2, h);
+                        acc += kj * ki * img.get(x, y).unwrap();
+                    }
+                }
+                data.push(acc);
+            }
+        }
+        FloatImage::new(ow, oh, data).unwrap()
+    }
+
+    #[test]
+    fn downsample_matches_the_direct_2d_blur_for_every_small_size() {
+        for w in 1..14 {
+            for h in 1..9 {
+                let img = pseudo_random(w, h, (w * 31 + h) as u32);
+                let fast = img.downsample();
+                let slow = naive_downsample(&img);
+                assert_eq!((fast.width(), fast.height()), (slow.width(), slow.height()));
+                for (a, b) in fast.data().iter().zip(slow.data()) {
+                    assert!((a - b).abs() < 1e-3, "{w}×{h}: {a} vs {b}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bilinear_interpolates_inside_and_refuses_outside() {
+        let img = FloatImage::new(3, 2, vec![0.0, 10.0, 20.0, 30.0, 40.0, 50.0]).unwrap();
+        assert_eq!(img.bilinear(0.0, 0.0), Some(0.0));
+        assert_eq!(img.bilinear(2.0, 1.0), Some(50.0));
+        assert_eq!(img.bilinear(0.5, 0.5), Some(20.0));
+        assert_eq!(img.bilinear(1.25, 0.0), Some(12.5));
+        assert_eq!(img.bilinear(-0.01, 0.0), None);
+        assert_eq!(img.bilinear(2.01, 0.0), None);
+        assert_eq!(img.bilinear(f32::NAN, 0.0), None);
+        let single = FloatImage::new(1, 1, vec![7.0]).unwrap();
+        assert_eq!(single.bilinear(0.0, 0.0), Some(7.0));
+    }
+
+    #[test]
+    fn gradients_of_a_ramp_are_its_slopes() {
+        let img = FloatImage::new(
+            6,
+            5,
+            (0..30)
+                .map(|i| (2 * (i % 6) + 5 * (i / 6)) as f32)
+                .collect(),
+        )
+        .unwrap();
+        let (gx, gy) = img.gradients();
+        assert!(gx.data().iter().all(|&g| g == 2.0));
+        assert!(gy.data().iter().all(|&g| g == 5.0));
+    }
+
+    #[test]
+    fn pyramid_halves_and_stops_at_the_smallest_useful_level() {
+        let img = GrayImage::from_fn(320, 240, |x, y| (x ^ y) as u8);
+        let p = Pyramid::new(&img, 4);
+        assert_eq!(p.levels(), 4);
+        assert_eq!((p.level(3).width(), p.level(3).height()), (40, 30));
+        let patch = GrayImage::from_fn(25, 25, |x, y| (x * y) as u8);
+        let p = Pyramid::new(&patch, 6);
+        // 25 → 13 → 7 → 4; a further level would be 2×2.
+        assert_eq!(p.levels(), 4);
+        assert_eq!(Pyramid::new(&patch, 0).levels(), 1);
+        assert_eq!(p.level(0).data()[26], 1.0);
+    }
+
+    #[test]
+    fn float_image_rejects_wrong_sizes() {
+        assert!(matches!(
+            FloatImage::new(0, 3, vec![]),
+            Err(ImageError::Empty { .. })
+        ));
+        assert!(matches!(
+            FloatImage::new(2, 2, vec![0.0; 3]),
+            Err(ImageError::WrongLength { .. })
+        ));
     }
 }

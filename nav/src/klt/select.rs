@@ -33,35 +33,36 @@ pub fn select_features(
     let lambda = min_eigenvalue_map(img.data(), w, h, n, border);
 
     // Candidates: local maxima (3×3) of λ_min above the threshold; only these can be the
-    // best point of their neighbourhood, and this keeps the sort short.
+    // best point of their neighbourhood, and this keeps the sort short. The 3×3 maximum is
+    // separable: a ring of three row-wise maxima of 3, then the max of the three rows.
     let mut candidates: Vec<u64> = Vec::new();
+    let mut row_max = vec![0.0f32; 3 * w];
+    let fill_row_max = |y: usize, dst: &mut [f32]| {
+        let r = &lambda[y * w..(y + 1) * w];
+        for (d, t) in dst[1..w - 1].iter_mut().zip(r.windows(3)) {
+            *d = t[0].max(t[1]).max(t[2]);
+        }
+    };
+    for y in border - 1..border + 1 {
+        fill_row_max(y, &mut row_max[(y % 3) * w..(y % 3 + 1) * w]);
+    }
     for y in border..h - border {
-        let row = &lambda[y * w..(y + 1) * w];
-        let up = &lambda[(y - 1) * w..y * w];
-        let down = &lambda[(y + 1) * w..(y + 2) * w];
-        for x in border..w - border {
-            let v = row[x];
-            if v.is_nan() || v < threshold {
-                continue;
-            }
-            let is_max = v >= row[x - 1]
-                && v >= row[x + 1]
-                && v >= up[x - 1]
-                && v >= up[x]
-                && v >= up[x + 1]
-                && v >= down[x - 1]
-                && v >= down[x]
-                && v >= down[x + 1];
-            if is_max {
+        let next = (y + 1) % 3;
+        fill_row_max(y + 1, &mut row_max[next * w..(next + 1) * w]);
+        let row = &lambda[y * w + border..y * w + w - border];
+        let a = &row_max[border..w - border];
+        let b = &row_max[w + border..2 * w - border];
+        let c = &row_max[2 * w + border..3 * w - border];
+        for (i, &v) in row.iter().enumerate() {
+            let m = a[i].max(b[i]).max(c[i]);
+            if v >= m && v >= threshold {
                 // λ ≥ threshold is finite and may be ≤ 0 only if the threshold is; clamp
                 // so the bit pattern orders like the value (non-negative floats do).
                 let key = (!v.max(0.0).to_bits()) as u64;
-                candidates.push((key << 32) | (y * w + x) as u64);
+                candidates.push((key << 32) | (y * w + border + i) as u64);
             }
         }
     }
-    // Ascending keys = descending λ, ties by raster order: deterministic best-first.
-    candidates.sort_unstable();
 
     let min_dist = config.min_distance_px;
     let use_distance = min_dist.is_finite() && min_dist > 0.0;
@@ -76,50 +77,65 @@ pub fn select_features(
         }
     }
     let mut out = Vec::with_capacity(max_features.min(candidates.len()));
-    for key in candidates {
-        let idx = (key & 0xffff_ffff) as usize;
-        if use_distance && taken[idx] {
-            continue;
+    // Ascending keys = descending λ, ties by raster order: deterministic best-first. Only
+    // the best few are usually needed, so sort them in batches (select_nth, then sort the
+    // head) instead of sorting every candidate; the order visited is the same.
+    let mut remaining = &mut candidates[..];
+    'batches: while !remaining.is_empty() {
+        let batch = (8 * max_features).max(64).min(remaining.len());
+        if batch < remaining.len() {
+            remaining.select_nth_unstable(batch - 1);
         }
-        let point = Point::new((idx % w) as f32, (idx / w) as f32);
-        out.push(Selected {
-            point,
-            min_eigenvalue: lambda[idx],
-        });
-        if out.len() == max_features {
-            break;
+        let (head, tail) = remaining.split_at_mut(batch);
+        head.sort_unstable();
+        for &key in head.iter() {
+            let idx = (key & 0xffff_ffff) as usize;
+            if use_distance && taken[idx] {
+                continue;
+            }
+            let point = Point::new((idx % w) as f32, (idx / w) as f32);
+            out.push(Selected {
+                point,
+                min_eigenvalue: lambda[idx],
+            });
+            if out.len() == max_features {
+                break 'batches;
+            }
+            if use_distance {
+                mark_disc(&mut taken, w, h, point, min_dist);
+            }
         }
-        if use_distance {
-            mark_disc(&mut taken, w, h, point, min_dist);
-        }
+        remaining = tail;
     }
     out
 }
 
 /// λ_min of Z / (W·W) at every pixel whose window lies `border` inside the image (0 for
 /// the others). Z sums are box filters of the gradient products, done separably: a running
-/// vertical sum over whole rows (vectorises), then a running horizontal sum per row.
+/// vertical sum over whole rows, fed from a ring of the last W product rows (so the working
+/// set stays in L1), then a running horizontal sum per row and a vectorisable eigenvalue
+/// pass.
 fn min_eigenvalue_map(data: &[f32], w: usize, h: usize, n: usize, border: usize) -> Vec<f32> {
     let half = n / 2;
     // Gradients are needed for rows/columns [border − half, w − border + half).
     let (x0, x1) = (border - half, w - border + half);
-    let (y0, y1) = (border - half, h - border + half);
-    let (cols, rows) = (x1 - x0, y1 - y0);
-    // Products g gᵀ, central differences (x0 ≥ 2, so both neighbours exist).
-    let mut gxx = vec![0.0f32; cols * rows];
-    let mut gxy = vec![0.0f32; cols * rows];
-    let mut gyy = vec![0.0f32; cols * rows];
-    for y in y0..y1 {
+    let y0 = border - half;
+    let cols = x1 - x0;
+    let out_cols = w - 2 * border;
+    let out_rows = h - 2 * border;
+    let inv = 1.0 / (n * n) as f32;
+    let mut lambda = vec![0.0f32; w * h];
+
+    // Ring of the last n rows of products g gᵀ (central differences; x0 ≥ 2 and the rows
+    // y0 − 1 … y1 exist because border ≥ half + 2).
+    let mut ring = vec![0.0f32; 3 * n * cols];
+    let products = |y: usize, slot: &mut [f32]| {
         let left = &data[y * w + x0 - 1..y * w + x1 - 1];
         let right = &data[y * w + x0 + 1..y * w + x1 + 1];
         let up = &data[(y - 1) * w + x0..(y - 1) * w + x1];
         let down = &data[(y + 1) * w + x0..(y + 1) * w + x1];
-        let o = (y - y0) * cols;
-        let (oxx, oxy, oyy) = (
-            &mut gxx[o..o + cols],
-            &mut gxy[o..o + cols],
-            &mut gyy[o..o + cols],
-        );
+        let (oxx, rest) = slot.split_at_mut(cols);
+        let (oxy, oyy) = rest.split_at_mut(cols);
         for i in 0..cols {
             let gx = 0.5 * (right[i] - left[i]);
             let gy = 0.5 * (down[i] - up[i]);
@@ -127,56 +143,50 @@ fn min_eigenvalue_map(data: &[f32], w: usize, h: usize, n: usize, border: usize)
             oxy[i] = gx * gy;
             oyy[i] = gy * gy;
         }
-    }
-    let out_cols = cols - n + 1;
-    let out_rows = rows - n + 1;
-    let inv = 1.0 / (n * n) as f32;
-    let mut lambda = vec![0.0f32; w * h];
-    // Vertical running sums over n rows, per column.
-    let mut vxx: Vec<f32> = vec![0.0; cols];
-    let mut vxy: Vec<f32> = vec![0.0; cols];
-    let mut vyy: Vec<f32> = vec![0.0; cols];
-    let add_row = |acc: &mut [f32], plane: &[f32], r: usize, sign: f32| {
-        let src = &plane[r * cols..(r + 1) * cols];
-        for (a, &v) in acc.iter_mut().zip(src) {
-            *a += sign * v;
-        }
     };
-    for r in 0..n {
-        add_row(&mut vxx, &gxx, r, 1.0);
-        add_row(&mut vxy, &gxy, r, 1.0);
-        add_row(&mut vyy, &gyy, r, 1.0);
+    // Vertical sums of the products over rows [r, r + n), per column, as [xx | xy | yy].
+    let mut vsum = vec![0.0f32; 3 * cols];
+    for k in 0..n {
+        let slot = &mut ring[k * 3 * cols..(k + 1) * 3 * cols];
+        products(y0 + k, slot);
+        for (a, &v) in vsum.iter_mut().zip(slot.iter()) {
+            *a += v;
+        }
     }
+    let mut sums = vec![0.0f32; 3 * out_cols];
     for r in 0..out_rows {
         if r > 0 {
-            for (acc, plane) in [(&mut vxx, &gxx), (&mut vxy, &gxy), (&mut vyy, &gyy)] {
-                let (add, sub) = (
-                    &plane[(r + n - 1) * cols..(r + n) * cols],
-                    &plane[(r - 1) * cols..r * cols],
-                );
-                for ((a, &p), &m) in acc.iter_mut().zip(add).zip(sub) {
-                    *a += p - m;
-                }
+            // Slide down one row: drop row r − 1, add row r + n − 1 (same ring slot).
+            let k = (r - 1) % n;
+            let slot = &mut ring[k * 3 * cols..(k + 1) * 3 * cols];
+            for (a, &v) in vsum.iter_mut().zip(slot.iter()) {
+                *a -= v;
+            }
+            products(y0 + r + n - 1, slot);
+            for (a, &v) in vsum.iter_mut().zip(slot.iter()) {
+                *a += v;
             }
         }
-        // Horizontal running sums along the row, then the closed-form smaller eigenvalue
-        // of the symmetric 2×2 matrix [a b; b c].
+        // Horizontal running sums along the row.
+        for plane in 0..3 {
+            let v = &vsum[plane * cols..(plane + 1) * cols];
+            let dst = &mut sums[plane * out_cols..(plane + 1) * out_cols];
+            let mut acc: f32 = v[..n].iter().sum();
+            dst[0] = acc;
+            for k in 1..out_cols {
+                acc += v[k + n - 1] - v[k - 1];
+                dst[k] = acc;
+            }
+        }
+        // Closed-form smaller eigenvalue of the symmetric 2×2 matrix [a b; b c].
+        let (a, rest) = sums.split_at(out_cols);
+        let (b, c) = rest.split_at(out_cols);
         let y = border + r;
         let dst = &mut lambda[y * w + border..y * w + border + out_cols];
-        let (mut a, mut b, mut c) = (
-            vxx[..n].iter().sum::<f32>(),
-            vxy[..n].iter().sum::<f32>(),
-            vyy[..n].iter().sum::<f32>(),
-        );
-        for (k, d) in dst.iter_mut().enumerate() {
-            if k > 0 {
-                a += vxx[k + n - 1] - vxx[k - 1];
-                b += vxy[k + n - 1] - vxy[k - 1];
-                c += vyy[k + n - 1] - vyy[k - 1];
-            }
-            let (an, bn, cn) = (a * inv, b * inv, c * inv);
+        for k in 0..out_cols {
+            let (an, bn, cn) = (a[k] * inv, b[k] * inv, c[k] * inv);
             let half_diff = 0.5 * (an - cn);
-            *d = 0.5 * (an + cn) - (half_diff * half_diff + bn * bn).sqrt();
+            dst[k] = 0.5 * (an + cn) - (half_diff * half_diff + bn * bn).sqrt();
         }
     }
     lambda

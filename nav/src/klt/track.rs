@@ -172,8 +172,20 @@ fn sample_window(
     true
 }
 
-/// Convergence threshold on coarse pyramid levels, pixels of that level.
-const COARSE_MIN_DISPLACEMENT_PX: f32 = 0.05;
+/// Whether the W×W window at `p` and its gradient margin lie inside `img` (the condition
+/// of the fast path of [`sample_window`]).
+fn window_fits(img: &FloatImage, p: Point, n: usize) -> bool {
+    let ext = (n / 2 + 1) as f32;
+    let (fx, fy) = (p.x.floor(), p.y.floor());
+    fx - ext >= 0.0
+        && fy - ext >= 0.0
+        && fx + ext + 1.0 <= (img.width() - 1) as f32
+        && fy + ext + 1.0 <= (img.height() - 1) as f32
+}
+
+/// Convergence threshold on coarse pyramid levels, pixels of that level (KLT's default
+/// minimum displacement).
+const COARSE_MIN_DISPLACEMENT_PX: f32 = 0.1;
 
 /// Accumulation lanes: independent partial sums let the compiler vectorise the short
 /// window loops instead of waiting on one floating-point add chain.
@@ -207,32 +219,45 @@ fn moments(v: &[f32]) -> (f32, f32, f32) {
 }
 
 /// Z = Σ g gᵀ and e = Σ g [I − (αJ + β)] with g = ½ ∂[I + αJ]/∂x (§III-A), as
-/// [Zxx, Zxy, Zyy, ex, ey].
-fn normal_equations(s: &Scratch, alpha: f32, beta: f32) -> [f32; 5] {
+/// [Zxx, Zxy, Zyy, ex, ey, Σ|I − (αJ + β)|].
+fn normal_equations(s: &Scratch, alpha: f32, beta: f32) -> [f32; 6] {
     let m = s.n * s.n;
-    let mut acc = [[0.0f32; LANES]; 5];
-    let mut k = 0;
+    let (igx, igy, iv) = (&s.i_gx[..m], &s.i_gy[..m], &s.i_val[..m]);
+    let (jgx, jgy, jv) = (&s.j_gx[..m], &s.j_gy[..m], &s.j_val[..m]);
     let term = |k: usize| {
-        let gx = 0.5 * (s.i_gx[k] + alpha * s.j_gx[k]);
-        let gy = 0.5 * (s.i_gy[k] + alpha * s.j_gy[k]);
-        let diff = s.i_val[k] - (alpha * s.j_val[k] + beta);
-        [gx * gx, gx * gy, gy * gy, gx * diff, gy * diff]
+        let gx = 0.5 * (igx[k] + alpha * jgx[k]);
+        let gy = 0.5 * (igy[k] + alpha * jgy[k]);
+        let diff = iv[k] - (alpha * jv[k] + beta);
+        [gx * gx, gx * gy, gy * gy, gx * diff, gy * diff, diff.abs()]
     };
-    while k + LANES <= m {
+    let mut acc = [[0.0f32; LANES]; 6];
+    let full = m - m % LANES;
+    for k0 in (0..full).step_by(LANES) {
+        // Fixed-size views: no bounds checks inside, so the lanes vectorise.
+        let lane = |v: &[f32]| -> [f32; LANES] {
+            let mut out = [0.0; LANES];
+            out.copy_from_slice(&v[k0..k0 + LANES]);
+            out
+        };
+        let (a, b, c) = (lane(igx), lane(igy), lane(iv));
+        let (d, e, f) = (lane(jgx), lane(jgy), lane(jv));
         for l in 0..LANES {
-            let t = term(k + l);
-            for (a, v) in acc.iter_mut().zip(t) {
-                a[l] += v;
-            }
+            let gx = 0.5 * (a[l] + alpha * d[l]);
+            let gy = 0.5 * (b[l] + alpha * e[l]);
+            let diff = c[l] - (alpha * f[l] + beta);
+            acc[0][l] += gx * gx;
+            acc[1][l] += gx * gy;
+            acc[2][l] += gy * gy;
+            acc[3][l] += gx * diff;
+            acc[4][l] += gy * diff;
+            acc[5][l] += diff.abs();
         }
-        k += LANES;
     }
     let mut out = acc.map(|a| a.iter().sum::<f32>());
-    while k < m {
+    for k in full..m {
         for (o, v) in out.iter_mut().zip(term(k)) {
             *o += v;
         }
-        k += 1;
     }
     out
 }
@@ -295,6 +320,7 @@ fn track_one(
     let top_scale = (1u32 << (levels - 1)) as f32;
     let mut dx = (guess.x - p.x) / top_scale;
     let mut dy = (guess.y - p.y) / top_scale;
+    let mut fit = (1.0f32, 0.0f32, 0.0f32);
     for level in (0..levels).rev() {
         let scale = 1.0 / (1u32 << level) as f32;
         let (px, py) = (p.x * scale, p.y * scale);
@@ -332,7 +358,8 @@ fn track_one(
                     Illumination::Constant => (1.0, 0.0),
                     _ => gain_bias(model, i_mom, moments(&s.j_val)),
                 };
-                let [zxx, zxy, zyy, ex, ey] = normal_equations(s, alpha, beta);
+                let [zxx, zxy, zyy, ex, ey, abs_sum] = normal_equations(s, alpha, beta);
+                fit = (alpha, beta, abs_sum / npix);
                 let det = zxx * zyy - zxy * zxy;
                 let textured = det / (npix * npix) >= config.min_determinant; // false for NaN
                 if !textured {
@@ -377,23 +404,13 @@ fn track_one(
                 };
                 return lost(point, reason);
             }
-            // Residue at the final position, with α, β of the final windows.
-            let j_buf = WindowBuf {
-                val: &mut s.j_val,
-                gx: &mut s.j_gx,
-                gy: &mut s.j_gy,
-            };
-            if !sample_window(img_j, point.x, point.y, n, false, &mut s.patch, j_buf) {
+            // α, β and the residue of the last iteration's windows, which lie within
+            // `min_displacement_px` of the final position (sampling J once more there
+            // would cost a twelfth of the tracking time for no visible change).
+            let (alpha, beta, residue) = fit;
+            if !window_fits(to.level(0), point, n) {
                 return lost(point, LostReason::OutOfImage);
             }
-            let (alpha, beta) = gain_bias(model, moments(&s.i_val), moments(&s.j_val));
-            let residue = s
-                .i_val
-                .iter()
-                .zip(&s.j_val)
-                .map(|(&i, &j)| (i - (alpha * j + beta)).abs())
-                .sum::<f32>()
-                / npix;
             let status = if residue <= config.max_residue {
                 TrackStatus::Tracked
             } else {
