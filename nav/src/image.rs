@@ -241,11 +241,12 @@ impl FloatImage {
             }
             let row = &vertical[..];
             let out = &mut data[oy * ow..(oy + 1) * ow];
-            for (i, e) in even.iter_mut().enumerate() {
-                *e = row[2 * i];
+            for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(row.chunks_exact(2)) {
+                *e = pair[0];
+                *o = pair[1];
             }
-            for (i, o) in odd.iter_mut().enumerate() {
-                *o = row[2 * i + 1];
+            if w % 2 == 1 {
+                even[ow - 1] = row[w - 1];
             }
             // Interior outputs 1..=last have all five taps inside the row (2·last + 2 ≤ w − 1).
             let last = if w >= 5 { (w - 3) / 2 } else { 0 };
@@ -261,11 +262,10 @@ impl FloatImage {
                 let t = |k: isize| row[mirror(x as isize + k, w)];
                 (t(-2) + t(2)) * 0.0625 + (t(-1) + t(1)) * 0.25 + t(0) * 0.375
             };
-            let interior = 1..last + 1;
-            for (ox, o) in out.iter_mut().enumerate() {
-                if !interior.contains(&ox) {
-                    *o = edge(2 * ox);
-                }
+            let interior_end = if last >= 1 { last + 1 } else { 0 };
+            out[0] = edge(0);
+            for (ox, o) in out.iter_mut().enumerate().skip(interior_end.max(1)) {
+                *o = edge(2 * ox);
             }
         }
         FloatImage {

@@ -430,3 +430,56 @@ fn track_one(
     // `levels` ≥ 1, so the loop above always reaches level 0 and returns there.
     lost(guess, LostReason::OutOfImage)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn window(f: impl Fn(usize) -> f32) -> Vec<f32> {
+        (0..49).map(f).collect()
+    }
+
+    #[test]
+    fn moments_are_mean_variance_and_mean_square() {
+        let v = window(|k| 100.0 + (k % 7) as f32 * 3.0);
+        let (mean, var, sq) = moments(&v);
+        let m = v.iter().sum::<f32>() / 49.0;
+        let va = v.iter().map(|x| (x - m) * (x - m)).sum::<f32>() / 49.0;
+        assert!((mean - m).abs() < 1e-4 && (var - va).abs() < 1e-3);
+        assert!((sq - v.iter().map(|x| x * x).sum::<f32>() / 49.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn exact_moment_match_recovers_gain_and_bias() {
+        // I = α·J + β with α = 1/0.6, β = −30/0.6: J = 0.6 I + 30.
+        let i = window(|k| 60.0 + ((k * 37) % 101) as f32);
+        let j: Vec<f32> = i.iter().map(|&v| 0.6 * v + 30.0).collect();
+        let (alpha, beta) = gain_bias(Illumination::GainBiasMoments, moments(&i), moments(&j));
+        assert!((alpha - 1.0 / 0.6).abs() < 1e-3, "{alpha}");
+        assert!((beta + 50.0).abs() < 0.05, "{beta}");
+        // The paper's equations match the mean but not the contrast when β ≠ 0.
+        let (a2, b2) = gain_bias(Illumination::GainBiasPaper, moments(&i), moments(&j));
+        let mean_i = moments(&i).0;
+        assert!((a2 * moments(&j).0 + b2 - mean_i).abs() < 1e-3);
+        assert!((a2 - 1.0 / 0.6).abs() > 0.2);
+        // Without a bias both agree.
+        let j: Vec<f32> = i.iter().map(|&v| 0.5 * v).collect();
+        let (a3, b3) = gain_bias(Illumination::GainBiasPaper, moments(&i), moments(&j));
+        assert!((a3 - 2.0).abs() < 1e-3 && b3.abs() < 0.05);
+        assert_eq!(
+            gain_bias(Illumination::Constant, moments(&i), moments(&j)),
+            (1.0, 0.0)
+        );
+    }
+
+    #[test]
+    fn flat_or_empty_windows_keep_unit_gain() {
+        let i = window(|k| k as f32);
+        let flat = window(|_| 0.0);
+        for model in [Illumination::GainBiasPaper, Illumination::GainBiasMoments] {
+            let (alpha, beta) = gain_bias(model, moments(&i), moments(&flat));
+            assert_eq!(alpha, 1.0);
+            assert!(beta.is_finite());
+        }
+    }
+}
