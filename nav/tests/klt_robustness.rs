@@ -182,3 +182,36 @@ fn a_stored_patch_is_found_in_a_full_frame() {
     // Identity: a patch into its own frame comes back where it was.
     let _ = full1;
 }
+
+#[test]
+fn every_window_size_tracks_the_same_shift() {
+    // Sizes 5–11 run compiled-in copies of the tracker, the others the general one (4 is
+    // rounded up to 5). A 3×3 window is too small to be accurate and is left out.
+    let shift = Point::new(1.6, -0.7);
+    let (a, b) = frames(shift);
+    for window in [4, 5, 7, 9, 11, 13, 15, 21] {
+        let config = KltConfig {
+            window,
+            ..KltConfig::default()
+        };
+        let points: Vec<Point> = select_features(&a, &config, 20, &[])
+            .iter()
+            .map(|s| s.point)
+            .collect();
+        assert!(points.len() >= 10, "window {window}");
+        let t = track_features(&config, &a, &b, &points, None);
+        let good = points
+            .iter()
+            .zip(&t)
+            .filter(|(p, t)| {
+                t.status.is_tracked()
+                    && t.point.distance(Point::new(p.x + shift.x, p.y + shift.y)) < 0.25
+            })
+            .count();
+        assert!(
+            good * 10 >= points.len() * 9,
+            "window {window}: {good} of {}",
+            points.len()
+        );
+    }
+}

@@ -37,7 +37,16 @@ pub fn track_features(
         .enumerate()
         .map(|(i, &p)| {
             let guess = guesses.and_then(|g| g.get(i)).copied().unwrap_or(p);
-            track_one(config, from, to, levels, p, guess, &mut scratch)
+            // The common window sizes get their own compiled copy with the size a constant,
+            // so the short window loops unroll and vectorise; others use the general one.
+            let track = match n {
+                5 => track_one::<5>,
+                7 => track_one::<7>,
+                9 => track_one::<9>,
+                11 => track_one::<11>,
+                _ => track_one::<0>,
+            };
+            track(config, from, to, levels, p, guess, &mut scratch)
         })
         .collect()
 }
@@ -91,7 +100,9 @@ struct WindowBuf<'a> {
 /// inside the image, in which case samples beyond the edge repeat the edge pixels. Coarse
 /// levels clamp, so features near the border still get a coarse estimate; the finest level
 /// never does, so a final window is always real image data.
-fn sample_window(
+///
+/// `N` is the window side when known at compile time (0: use `n`).
+fn sample_window<const N: usize>(
     img: &FloatImage,
     cx: f32,
     cy: f32,
@@ -100,6 +111,7 @@ fn sample_window(
     patch: &mut [f32],
     out: WindowBuf<'_>,
 ) -> bool {
+    let n = if N == 0 { n } else { N };
     if !(cx.is_finite() && cy.is_finite()) {
         return false;
     }
@@ -191,6 +203,7 @@ const COARSE_MIN_DISPLACEMENT_PX: f32 = 0.1;
 /// window loops instead of waiting on one floating-point add chain.
 const LANES: usize = 8;
 
+#[inline]
 /// Mean, variance and mean square of a window. Values are shifted by the centre sample
 /// before squaring so the one-pass variance does not cancel catastrophically.
 fn moments(v: &[f32]) -> (f32, f32, f32) {
@@ -220,8 +233,9 @@ fn moments(v: &[f32]) -> (f32, f32, f32) {
 
 /// Z = Σ g gᵀ and e = Σ g [I − (αJ + β)] with g = ½ ∂[I + αJ]/∂x (§III-A), as
 /// [Zxx, Zxy, Zyy, ex, ey, Σ|I − (αJ + β)|].
-fn normal_equations(s: &Scratch, alpha: f32, beta: f32) -> [f32; 6] {
-    let m = s.n * s.n;
+fn normal_equations<const N: usize>(s: &Scratch, alpha: f32, beta: f32) -> [f32; 6] {
+    let n = if N == 0 { s.n } else { N };
+    let m = n * n;
     let (igx, igy, iv) = (&s.i_gx[..m], &s.i_gy[..m], &s.i_val[..m]);
     let (jgx, jgy, jv) = (&s.j_gx[..m], &s.j_gy[..m], &s.j_val[..m]);
     let term = |k: usize| {
@@ -290,7 +304,7 @@ enum LevelOutcome {
     Lost(LostReason),
 }
 
-fn track_one(
+fn track_one<const N: usize>(
     config: &KltConfig,
     from: &Pyramid,
     to: &Pyramid,
@@ -309,7 +323,8 @@ fn track_one(
     if !(p.x.is_finite() && p.y.is_finite() && guess.x.is_finite() && guess.y.is_finite()) {
         return lost(guess, LostReason::OutOfImage);
     }
-    let n = s.n;
+    let n = if N == 0 { s.n } else { N };
+    let m = n * n;
     let model = config.illumination;
     let min_step = config.min_displacement_px;
     // A coarse level only has to land in the basin of the next finer one (several pixels
@@ -338,10 +353,10 @@ fn track_one(
                 gx: &mut s.i_gx,
                 gy: &mut s.i_gy,
             };
-            if !sample_window(img_i, px, py, n, !finest, &mut s.patch, i_buf) {
+            if !sample_window::<N>(img_i, px, py, n, !finest, &mut s.patch, i_buf) {
                 break 'level LevelOutcome::Lost(LostReason::OutOfImage);
             }
-            let i_mom = moments(&s.i_val);
+            let i_mom = moments(&s.i_val[..m]);
             let (start_dx, start_dy) = (dx, dy);
             let mut outcome = LevelOutcome::NotConverged;
             for _ in 0..config.max_iterations.max(1) {
@@ -350,15 +365,15 @@ fn track_one(
                     gx: &mut s.j_gx,
                     gy: &mut s.j_gy,
                 };
-                if !sample_window(img_j, px + dx, py + dy, n, !finest, &mut s.patch, j_buf) {
+                if !sample_window::<N>(img_j, px + dx, py + dy, n, !finest, &mut s.patch, j_buf) {
                     outcome = LevelOutcome::Lost(LostReason::OutOfImage);
                     break;
                 }
                 let (alpha, beta) = match model {
                     Illumination::Constant => (1.0, 0.0),
-                    _ => gain_bias(model, i_mom, moments(&s.j_val)),
+                    _ => gain_bias(model, i_mom, moments(&s.j_val[..m])),
                 };
-                let [zxx, zxy, zyy, ex, ey, abs_sum] = normal_equations(s, alpha, beta);
+                let [zxx, zxy, zyy, ex, ey, abs_sum] = normal_equations::<N>(s, alpha, beta);
                 fit = (alpha, beta, abs_sum / npix);
                 let det = zxx * zyy - zxy * zxy;
                 let textured = det / (npix * npix) >= config.min_determinant; // false for NaN
