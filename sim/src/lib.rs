@@ -1,1 +1,6 @@
 //! The qualnav simulator.
+
+pub mod base;
+pub mod physics;
+pub mod seam;
+pub mod teacher;
