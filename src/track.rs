@@ -51,7 +51,7 @@ pub struct Args {
     /// Most features to select in the first frame.
     #[arg(long, value_name = "N", default_value_t = 50)]
     max_features: usize,
-    /// Tracking window side W (a W×W window, odd, ≥ 3).
+    /// Tracking window side W (a W×W window, odd, 3 to 127).
     #[arg(long, value_name = "W", default_value_t = KltConfig::default().window)]
     window: usize,
     /// Pyramid levels (1 = no pyramid).
@@ -71,8 +71,12 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn track(args: Args) -> Result<()> {
-    if args.window < 3 || args.window.is_multiple_of(2) {
-        bail!("--window must be odd and at least 3, got {}", args.window);
+    if args.window < 3 || args.window > KltConfig::MAX_WINDOW || args.window.is_multiple_of(2) {
+        bail!(
+            "--window must be odd, from 3 to {}, got {}",
+            KltConfig::MAX_WINDOW,
+            args.window
+        );
     }
     if args.levels == 0 {
         bail!("--levels must be at least 1");

@@ -270,6 +270,7 @@ fn bad_inputs_fail_cleanly_naming_the_file() {
         &["nowhere.csv"],
     );
     fails(&["track", s(&f0), s(&f1), "--window", "6"], &["--window"]);
+    fails(&["track", s(&f0), s(&f1), "--window", "129"], &["--window"]);
     fails(&["track", s(&f0), s(&f1), "--levels", "0"], &["--levels"]);
 }
 

@@ -310,7 +310,8 @@ impl Pyramid {
 
     /// As [`Pyramid::new`], from a float image.
     pub fn from_float(base: FloatImage, levels: usize) -> Pyramid {
-        let mut all = Vec::with_capacity(levels.max(1));
+        // Halving stops long before 64 levels; the clamp keeps absurd requests cheap.
+        let mut all = Vec::with_capacity(levels.clamp(1, 64));
         all.push(base);
         while all.len() < levels {
             let last = &all[all.len() - 1];

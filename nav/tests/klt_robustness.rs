@@ -215,3 +215,52 @@ fn every_window_size_tracks_the_same_shift() {
         );
     }
 }
+
+#[test]
+fn absurd_configurations_never_panic() {
+    let (a, b) = frames(Point::new(1.0, 0.5));
+    let absurd = [
+        KltConfig {
+            window: usize::MAX,
+            ..KltConfig::default()
+        },
+        KltConfig {
+            border_px: usize::MAX,
+            pyramid_levels: usize::MAX,
+            ..KltConfig::default()
+        },
+        KltConfig {
+            min_eigenvalue: f32::NAN,
+            ..KltConfig::default()
+        },
+        KltConfig {
+            min_distance_px: f32::INFINITY,
+            min_displacement_px: f32::NAN,
+            max_residue: f32::NAN,
+            min_determinant: f32::NEG_INFINITY,
+            max_iterations: usize::MAX / 2,
+            ..KltConfig::default()
+        },
+        KltConfig {
+            min_eigenvalue: -1.0,
+            min_distance_px: -5.0,
+            min_displacement_px: -1.0,
+            max_iterations: 3,
+            ..KltConfig::default()
+        },
+    ];
+    for (k, config) in absurd.iter().enumerate() {
+        let _ = Pyramid::new(&GrayImage::from_fn(8, 8, |x, _| x as u8), usize::MAX);
+        let sel = select_features(&a, config, 10, &[]);
+        let points: Vec<Point> = sel.iter().map(|s| s.point).collect();
+        // A 127-px window or an endless border leave no room and a NaN threshold accepts
+        // nothing; the last two configurations still select (and track).
+        if k >= 3 {
+            assert!(!points.is_empty(), "config {k}");
+        }
+        let mut all = points.clone();
+        all.push(Point::new(80.0, 60.0));
+        let t = track_features(config, &a, &b, &all, None);
+        assert_eq!(t.len(), all.len());
+    }
+}

@@ -52,7 +52,7 @@ pub enum Illumination {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct KltConfig {
-    /// Side of the square window W, pixels (odd; even values are rounded up, minimum 3).
+    /// Side of the square window W, pixels (odd; even values are rounded up; 3 to 127).
     /// Default 7 (KLT's 7×7).
     pub window: usize,
     /// Pyramid levels used by the tracker (1 = no pyramid). Default 4: with a 7×7 window
@@ -69,7 +69,8 @@ pub struct KltConfig {
     /// the half window plus 2, so a selected feature is always trackable at level 0.
     /// Default 8.
     pub border_px: usize,
-    /// Maximum Newton iterations per pyramid level. Default 20.
+    /// Maximum Newton iterations per pyramid level (at most [`KltConfig::MAX_ITERATIONS`]
+    /// are honoured). Default 20.
     pub max_iterations: usize,
     /// Iteration stops when the update is smaller than this, pixels. Default 0.01.
     pub min_displacement_px: f32,
@@ -104,10 +105,17 @@ impl Default for KltConfig {
 }
 
 impl KltConfig {
-    /// The window side actually used: odd and at least 3.
+    /// The window side actually used: odd, at least 3 and at most
+    /// [`KltConfig::MAX_WINDOW`].
     pub fn effective_window(&self) -> usize {
-        (self.window.max(3)) | 1
+        self.window.clamp(3, Self::MAX_WINDOW) | 1
     }
+
+    /// Largest window side honoured; larger values are clamped to it.
+    pub const MAX_WINDOW: usize = 127;
+
+    /// Largest iteration count honoured per level; larger values are clamped to it.
+    pub const MAX_ITERATIONS: usize = 1000;
 }
 
 /// A selected feature.

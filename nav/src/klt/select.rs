@@ -22,7 +22,7 @@ pub fn select_features(
     let n = config.effective_window();
     let half = n / 2;
     let border = config.border_px.max(half + 2);
-    if max_features == 0 || w <= 2 * border || h <= 2 * border {
+    if max_features == 0 || w <= border.saturating_mul(2) || h <= border.saturating_mul(2) {
         return Vec::new();
     }
     let threshold = if config.min_eigenvalue.is_finite() {

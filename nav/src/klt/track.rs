@@ -326,18 +326,23 @@ fn track_one<const N: usize>(
     let n = if N == 0 { s.n } else { N };
     let m = n * n;
     let model = config.illumination;
-    let min_step = config.min_displacement_px;
+    // NaN would never compare as converged: treat it as 0 (iterate to the limit).
+    let min_step = if config.min_displacement_px.is_nan() {
+        0.0
+    } else {
+        config.min_displacement_px
+    };
     // A coarse level only has to land in the basin of the next finer one (several pixels
     // wide), so it stops at a looser step; the finest level decides the accuracy.
     let coarse_min_step = min_step.max(COARSE_MIN_DISPLACEMENT_PX);
     let npix = (n * n) as f32;
     // Displacement d = q − p, carried from level to level (×2 per finer level).
-    let top_scale = (1u32 << (levels - 1)) as f32;
+    let top_scale = 2.0f32.powi((levels - 1) as i32);
     let mut dx = (guess.x - p.x) / top_scale;
     let mut dy = (guess.y - p.y) / top_scale;
     let mut fit = (1.0f32, 0.0f32, 0.0f32);
     for level in (0..levels).rev() {
-        let scale = 1.0 / (1u32 << level) as f32;
+        let scale = 0.5f32.powi(level as i32);
         let (px, py) = (p.x * scale, p.y * scale);
         let (img_i, img_j) = (from.level(level), to.level(level));
         let finest = level == 0;
@@ -359,7 +364,7 @@ fn track_one<const N: usize>(
             let i_mom = moments(&s.i_val[..m]);
             let (start_dx, start_dy) = (dx, dy);
             let mut outcome = LevelOutcome::NotConverged;
-            for _ in 0..config.max_iterations.max(1) {
+            for _ in 0..config.max_iterations.clamp(1, KltConfig::MAX_ITERATIONS) {
                 let j_buf = WindowBuf {
                     val: &mut s.j_val,
                     gx: &mut s.j_gx,
