@@ -111,6 +111,33 @@ fn large_translations_are_tracked_with_the_default_pyramid() {
 }
 
 #[test]
+fn plain_tracker_reaches_15_px_with_exactly_three_levels() {
+    // With exactly 3 levels the plain symmetric tracker meets the same bar; the gain/bias
+    // model narrows the basin of a 7×7 window (about 88 % within 0.5 px at 3 levels), which
+    // is why the default pyramid has 4 levels.
+    let config = KltConfig {
+        pyramid_levels: 3,
+        illumination: qualnav::klt::Illumination::Constant,
+        ..KltConfig::default()
+    };
+    let mut rng = Rng::new(2);
+    let mut o = Outcome { errors: Vec::new() };
+    for seed in 10..14 {
+        let warp = Warp::translation(rng.range(-15.0, 15.0), rng.range(-15.0, 15.0));
+        run(Texture::new(seed), warp, &config, &mut o);
+    }
+    run(
+        Texture::new(20),
+        Warp::translation(12.3, -8.6),
+        &config,
+        &mut o,
+    );
+    report("±15 px, plain, 3 levels", &o);
+    assert!(o.within(0.5) >= 0.90);
+    assert!(quantile(&o.errors, 0.5) <= 0.06);
+}
+
+#[test]
 fn small_rotations_and_scalings_are_tracked() {
     let config = KltConfig::default();
     let mut rng = Rng::new(3);
