@@ -143,23 +143,28 @@ fn tiny_and_degenerate_images_never_panic() {
     }
 }
 
-#[test]
-fn a_stored_patch_is_found_in_a_full_frame() {
-    // Teaching stores a 25×25 patch around each feature; replay tracks that patch (its own
-    // small pyramid) into the current full frame, starting from the stored position.
+/// Tracks 25×25 patches cut around features of one frame into a frame whose scene moved
+/// by `shift`, starting at the stored positions; returns (found within 0.1 px, checked).
+fn find_patches(shift: Point) -> (usize, usize) {
     let texture = Texture::new(11);
     let frame0 = texture.render(W, H, 1.0, 0.0, |x, y| (x, y));
-    let warp = Warp::translation(4.3, -2.6);
-    let frame1 = texture.render(W, H, 1.0, 0.0, |x, y| (x - 4.3, y + 2.6));
+    let warp = Warp::translation(shift.x, shift.y);
+    let frame1 = texture.render(W, H, 1.0, 0.0, |x, y| (x - shift.x, y - shift.y));
     let full0 = Pyramid::new(&frame0, 4);
     let full1 = Pyramid::new(&frame1, 4);
     let config = KltConfig::default();
-    let features = select_features(&full0, &config, 20, &[]);
-    let mut found = 0;
-    let mut checked = 0;
-    for f in features {
+    let (mut found, mut checked) = (0, 0);
+    for f in select_features(&full0, &config, 30, &[]) {
         let (cx, cy) = (f.point.x as usize, f.point.y as usize);
-        if cx < 12 || cy < 12 || cx + 12 >= W || cy + 12 >= H {
+        let truth = warp.apply(f.point);
+        let inside = |v: f32, n: usize| v >= 8.0 && v <= (n - 9) as f32;
+        if cx < 12
+            || cy < 12
+            || cx + 12 >= W
+            || cy + 12 >= H
+            || !inside(truth.x, W)
+            || !inside(truth.y, H)
+        {
             continue;
         }
         checked += 1;
@@ -173,14 +178,27 @@ fn a_stored_patch_is_found_in_a_full_frame() {
             &[Point::new(12.0, 12.0)],
             Some(&[f.point]),
         );
-        if t[0].status.is_tracked() && t[0].point.distance(warp.apply(f.point)) < 0.1 {
+        if t[0].status.is_tracked() && t[0].point.distance(truth) < 0.1 {
             found += 1;
         }
     }
-    assert!(checked >= 10);
-    assert!(found as f32 >= 0.9 * checked as f32, "{found} of {checked}");
-    // Identity: a patch into its own frame comes back where it was.
-    let _ = full1;
+    (found, checked)
+}
+
+#[test]
+fn a_stored_patch_is_found_in_a_full_frame() {
+    // Teaching stores a 25×25 patch around each feature; replay tracks that patch (its own
+    // small pyramid) into the current full frame, starting from the stored position.
+    // A patch's pyramid has three usable levels for a 7×7 window (25, 13, 7 px), so it
+    // reaches about ±10 px; 19 of 22 are found at (−9.5, 6.2), all at (4.3, −2.6).
+    for (shift, bar) in [(Point::new(4.3, -2.6), 0.9), (Point::new(-9.5, 6.2), 0.8)] {
+        let (found, checked) = find_patches(shift);
+        assert!(checked >= 10);
+        assert!(
+            found as f32 >= bar * checked as f32,
+            "{shift:?}: {found} of {checked}"
+        );
+    }
 }
 
 #[test]

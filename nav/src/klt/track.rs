@@ -347,9 +347,10 @@ fn track_one<const N: usize>(
         let (img_i, img_j) = (from.level(level), to.level(level));
         let finest = level == 0;
         let outcome = 'level: {
-            // A level smaller than a window (the top of a small patch's pyramid) would
-            // only give clamped-border guesses: skip it.
-            let big_enough = |img: &FloatImage| img.width() >= n + 3 && img.height() >= n + 3;
+            // A level smaller than the window (the top of a small patch's pyramid) would
+            // only give clamped-border guesses: skip it. A level that just holds the window
+            // (a 25×25 patch at level 2 holds 7×7) is used, its gradient margin clamped.
+            let big_enough = |img: &FloatImage| img.width() >= n && img.height() >= n;
             if !finest && (!big_enough(img_i) || !big_enough(img_j)) {
                 break 'level LevelOutcome::Lost(LostReason::OutOfImage);
             }
