@@ -6,6 +6,8 @@
 use clap::{Parser, Subcommand};
 
 // --- subcommand modules (one line each) ---
+#[cfg(feature = "robot")]
+mod robot;
 mod track;
 
 /// Teach-and-replay qualitative visual navigation (Chen & Birchfield, ICRA 2006).
@@ -19,6 +21,9 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     // --- subcommands (one variant each) ---
+    /// The real Pioneer 3-AT: check, emulate, teach, replay (built with --features robot).
+    #[cfg(feature = "robot")]
+    Robot(robot::Args),
     Track(track::Args),
 }
 
@@ -27,6 +32,8 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         // --- dispatch (one arm each) ---
+        #[cfg(feature = "robot")]
+        Command::Robot(args) => robot::run(args),
         Command::Track(args) => track::run(args),
     }
 }

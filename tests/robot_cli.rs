@@ -1,0 +1,246 @@
+//! The `qualnav` binary built with `--features robot`, driven as a user would: an
+//! emulated P3-AT (`qualnav robot emulate`) on TCP loopback, `robot check`, and
+//! `robot replay` of a route taught from recorded frames, following it to the end;
+//! plus clear, non-zero failures for a missing port, camera or terminal.
+
+#![cfg(feature = "robot")]
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use qualnav::drive::Frame;
+use qualnav::image::GrayImage;
+use qualnav::teach::{TeachConfig, Teacher};
+
+const BIN: &str = env!("CARGO_BIN_EXE_qualnav");
+
+/// `qualnav robot emulate` on a free port; returns the child and `tcp:127.0.0.1:PORT`.
+struct EmulatorProcess {
+    child: Child,
+    port: String,
+}
+
+impl Drop for EmulatorProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start_emulator() -> EmulatorProcess {
+    let mut child = Command::new(BIN)
+        .args(["robot", "emulate", "--listen", "127.0.0.1:0"])
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("start qualnav robot emulate");
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(rest) = line.split("listening on ").nth(1) {
+                let _ = tx.send(rest.split_whitespace().next().unwrap_or("").to_string());
+            }
+        }
+    });
+    let port = rx
+        .recv_timeout(Duration::from_secs(10))
+        .expect("emulator announced its port");
+    EmulatorProcess { child, port }
+}
+
+/// A deterministic texture of smooth blobs of many sizes: good KLT corners everywhere.
+fn texture(width: usize, height: usize, seed: u32) -> GrayImage {
+    let mut state = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
+    let mut rand = move || {
+        state ^= state << 13;
+        state ^= state >> 17;
+        state ^= state << 5;
+        state
+    };
+    let blobs: Vec<(f32, f32, f32, f32)> = (0..400)
+        .map(|_| {
+            let x = (rand() % width as u32) as f32;
+            let y = (rand() % height as u32) as f32;
+            let r = 3.0 + (rand() % 20) as f32;
+            let v = (rand() % 200) as f32 - 100.0;
+            (x, y, r, v)
+        })
+        .collect();
+    GrayImage::from_fn(width, height, |x, y| {
+        let mut v = 128.0f32;
+        for &(bx, by, r, a) in &blobs {
+            let d2 = (x as f32 - bx).powi(2) + (y as f32 - by).powi(2);
+            if d2 < r * r * 4.0 {
+                v += a * (-d2 / (r * r)).exp();
+            }
+        }
+        v.clamp(0.0, 255.0) as u8
+    })
+}
+
+/// Frames of a forward drive towards the textured wall: magnification about the image
+/// centre growing 1 % a frame, bilinearly sampled.
+fn frames(count: usize) -> Vec<GrayImage> {
+    let world = texture(640, 480, 11);
+    let px = |x: f32, y: f32| f32::from(world.get(x as usize, y as usize).unwrap_or(0));
+    (0..count)
+        .map(|i| {
+            let zoom = 1.0 + 0.01 * i as f32;
+            GrayImage::from_fn(320, 240, |x, y| {
+                let wx = 320.0 + (x as f32 - 160.0) / zoom;
+                let wy = 240.0 + (y as f32 - 120.0) / zoom;
+                let (x0, y0) = (wx.floor(), wy.floor());
+                let (fx, fy) = (wx - x0, wy - y0);
+                let v = px(x0, y0) * (1.0 - fx) * (1.0 - fy)
+                    + px(x0 + 1.0, y0) * fx * (1.0 - fy)
+                    + px(x0, y0 + 1.0) * (1.0 - fx) * fy
+                    + px(x0 + 1.0, y0 + 1.0) * fx * fy;
+                v.round() as u8
+            })
+        })
+        .collect()
+}
+
+fn write_pngs(dir: &Path, images: &[GrayImage]) {
+    std::fs::create_dir_all(dir).unwrap();
+    for (i, g) in images.iter().enumerate() {
+        image::GrayImage::from_raw(g.width() as u32, g.height() as u32, g.pixels().to_vec())
+            .unwrap()
+            .save(dir.join(format!("frame_{i:06}.png")))
+            .unwrap();
+    }
+}
+
+#[test]
+fn check_connects_reports_and_closes() {
+    let emu = start_emulator();
+    let out = Command::new(BIN)
+        .args(["robot", "check", "--robot", &emu.port, "--seconds", "1"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("emulated (Pioneer/p3at)"), "{stderr}");
+    assert!(stdout.contains("battery  12.8 V"), "{stdout}");
+    assert!(stdout.contains("motors on"), "{stdout}");
+    assert!(stdout.contains("closed cleanly"), "{stdout}");
+}
+
+#[test]
+fn replay_follows_a_route_on_the_emulated_robot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let images = frames(44);
+    // Teach offline from the first 36 frames (15 fps) with the real Teacher.
+    let mut teacher = Teacher::new(TeachConfig::default()).unwrap();
+    for (i, image) in images[..36].iter().enumerate() {
+        teacher
+            .step(&Frame {
+                time_s: i as f64 / 15.0,
+                image: image.clone(),
+            })
+            .unwrap();
+    }
+    let route = teacher.finish().unwrap();
+    let route_path = tmp.path().join("lab.route");
+    std::fs::write(&route_path, route.to_bytes().unwrap()).unwrap();
+    let frames_dir = tmp.path().join("frames");
+    write_pngs(&frames_dir, &images);
+
+    let emu = start_emulator();
+    let out = Command::new(BIN)
+        .args(["robot", "replay", "--robot", &emu.port, "--camera"])
+        .arg(&frames_dir)
+        .arg("--route")
+        .arg(&route_path)
+        .args(["--camera-fps", "15", "--max-speed", "0.3"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let n = route.segments.len();
+    let frames_run: usize = stderr
+        .split("Finished after ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("run did not finish: {stderr}"));
+    assert!(
+        stderr.contains(&format!("{n} of {n} milestones")),
+        "{stderr}"
+    );
+    // The last milestone lies at taught frame 35; the MSE must rise after it.
+    assert!((36..=44).contains(&frames_run), "{frames_run}");
+    assert!(stderr.contains("motors disabled"), "{stderr}");
+    // One line per frame with state, votes and command.
+    let lines: Vec<&str> = stdout.lines().filter(|l| l.contains(" seg ")).collect();
+    assert_eq!(lines.len(), frames_run, "{stdout}");
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("driving") && l.contains("+0.040 m/s"))
+    );
+    assert!(lines.last().unwrap().contains("finished"));
+}
+
+#[test]
+fn bad_robot_arguments_fail_clearly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(BIN)
+            .args(args)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        )
+    };
+    let (ok, err) = run(&["robot", "check", "--robot", "/dev/qualnav-no-port"]);
+    assert!(!ok && err.contains("/dev/qualnav-no-port"), "{err}");
+    let (ok, err) = run(&["robot", "check", "--robot", "tcp:localhost:notaport"]);
+    assert!(!ok && err.contains("port must be a number"), "{err}");
+    let (ok, err) = run(&["robot", "check", "--robot", "/dev/ttyS0", "--baud", "1234"]);
+    assert!(!ok && err.contains("unsupported baud rate 1234"), "{err}");
+    let route = tmp.path().join("r.route");
+    std::fs::write(&route, b"not a route").unwrap();
+    let (ok, err) = run(&[
+        "robot",
+        "replay",
+        "--robot",
+        "tcp:127.0.0.1:1",
+        "--camera",
+        "/dev/video-none",
+        "--route",
+        route.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("r.route"), "{err}");
+    let out = tmp.path().join("out.route");
+    let (ok, err) = run(&[
+        "robot",
+        "teach",
+        "--robot",
+        "tcp:127.0.0.1:1",
+        "--camera",
+        tmp.path().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("interactive terminal"), "{err}");
+    assert!(!out.exists(), "nothing half-written");
+    let (ok, err) = run(&[
+        "robot",
+        "check",
+        "--robot",
+        "tcp:127.0.0.1:1",
+        "--max-speed",
+        "5",
+    ]);
+    assert!(!ok && err.contains("--max-speed"), "{err}");
+}

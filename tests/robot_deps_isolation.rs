@@ -1,0 +1,73 @@
+//! The default build carries none of the real robot's dependencies: without
+//! `--features robot`, `cargo tree` of the `qualnav` binary's package must not list the
+//! robot crate, the serial port, V4L2, terminal or signal crates. With the feature on,
+//! they must be there (so this test can tell the difference).
+//!
+//! Runs `cargo tree --offline` on the workspace's lock file: no network, a second or so.
+
+use std::process::Command;
+
+/// Crates only the robot needs.
+const ROBOT_ONLY: [&str; 6] = [
+    "qualnav-robot",
+    "serialport",
+    "linux-video",
+    "linux-video-core",
+    "crossterm",
+    "ctrlc",
+];
+
+fn tree(features: &[&str]) -> Vec<String> {
+    let mut cmd = Command::new(env!("CARGO"));
+    cmd.current_dir(env!("CARGO_MANIFEST_DIR")).args([
+        "tree",
+        "--offline",
+        "--locked",
+        "-p",
+        "qualnav-cli",
+        "-e",
+        "normal",
+        "--prefix",
+        "none",
+        "--format",
+        "{p}",
+    ]);
+    cmd.args(features);
+    let out = cmd.output().expect("run cargo tree");
+    assert!(
+        out.status.success(),
+        "cargo tree failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .collect()
+}
+
+#[test]
+fn default_build_has_none_of_the_robot_dependencies() {
+    let crates = tree(&[]);
+    assert!(
+        crates.iter().any(|c| c == "qualnav"),
+        "tree looks wrong: {crates:?}"
+    );
+    for name in ROBOT_ONLY {
+        assert!(
+            !crates.iter().any(|c| c == name),
+            "{name} is in the default build's dependency tree"
+        );
+    }
+}
+
+#[cfg(feature = "robot")]
+#[test]
+fn robot_feature_brings_the_robot_dependencies() {
+    let crates = tree(&["--features", "robot"]);
+    for name in ROBOT_ONLY {
+        assert!(
+            crates.iter().any(|c| c == name),
+            "{name} missing with --features robot"
+        );
+    }
+}
