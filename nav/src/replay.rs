@@ -227,6 +227,7 @@ struct Active {
 }
 
 /// Follows a taught [`Route`] (§IV-B).
+#[derive(Clone)]
 pub struct Replayer {
     config: ReplayConfig,
     route: Route,

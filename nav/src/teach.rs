@@ -97,12 +97,14 @@ pub struct TeachStep {
     pub points: Vec<Point>,
 }
 
+#[derive(Clone)]
 struct Candidate {
     patch: Vec<u8>,
     first: Point,
     current: Point,
 }
 
+#[derive(Clone)]
 struct OpenSegment {
     first_frame: u64,
     first_time_s: f64,
@@ -111,6 +113,7 @@ struct OpenSegment {
 }
 
 /// Builds a [`Route`] from the frames of a taught run (§IV-A).
+#[derive(Clone)]
 pub struct Teacher {
     config: TeachConfig,
     size: Option<(usize, usize)>,
