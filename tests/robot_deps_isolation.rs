@@ -3,7 +3,7 @@
 //! robot crate, the serial port, V4L2, terminal or signal crates. With the feature on,
 //! they must be there (so this test can tell the difference).
 //!
-//! Runs `cargo tree --offline` on the workspace's lock file: no network, a second or so.
+//! Runs `cargo tree --offline` on the workspace: no network, a second or so.
 
 use std::process::Command;
 
@@ -22,7 +22,6 @@ fn tree(features: &[&str]) -> Vec<String> {
     cmd.current_dir(env!("CARGO_MANIFEST_DIR")).args([
         "tree",
         "--offline",
-        "--locked",
         "-p",
         "qualnav-cli",
         "-e",
