@@ -259,13 +259,21 @@ pub fn ground_below(
     y_m: f64,
     exclude: Option<RigidBodyHandle>,
 ) -> Option<f64> {
-    let top = 1.0e3_f32;
-    let ray = Ray::new(Vector::new(x_m as f32, y_m as f32, top), -Vector::Z);
+    // From 100 m up, not from far away: a ray's edge tests lose precision with the
+    // distance, and a ray exactly through a shared triangle edge can slip between the
+    // two triangles; a millimetre's jitter finds the surface there.
+    let top = 100.0_f32;
     let mut filter = QueryFilter::only_fixed();
     if let Some(body) = exclude {
         filter = filter.exclude_rigid_body(body);
     }
-    world
-        .cast_ray(&ray, 2.0 * top, true, filter)
-        .map(|(_, toi)| f64::from(top - toi))
+    let pipeline = world.query_pipeline_with_filter(filter);
+    [[0.0, 0.0], [1e-3, 0.0], [0.0, 1e-3], [-1e-3, -1e-3]]
+        .iter()
+        .find_map(|[dx, dy]| {
+            let origin = Vector::new((x_m + dx) as f32, (y_m + dy) as f32, top);
+            pipeline
+                .cast_ray(&Ray::new(origin, -Vector::Z), 2.0 * top, true)
+                .map(|(_, toi)| f64::from(top - toi))
+        })
 }
