@@ -73,6 +73,11 @@ pub fn replay(
         }
     };
     closed?;
+    let mut outcome = outcome;
+    if outcome.end == ReplayEnd::StreamEnded && stop.is_raised() {
+        // The camera ended its stream because of the stop request.
+        outcome.end = ReplayEnd::Aborted;
+    }
     match outcome.end {
         ReplayEnd::Finished => info!("route finished: {} milestones", outcome.milestones),
         ReplayEnd::Lost => warn!(

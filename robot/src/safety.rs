@@ -77,8 +77,6 @@ pub enum SafetyError {
     CameraTimeout(Duration),
     #[error("camera failed: {0}")]
     CameraFailed(String),
-    #[error("stopped by request (Ctrl-C or quit key)")]
-    Stopped,
 }
 
 static CTRL_C: OnceLock<StopSignal> = OnceLock::new();
@@ -113,8 +111,8 @@ pub struct TimedCamera {
 
 impl TimedCamera {
     /// Starts `open()` on a new thread and waits up to `open_timeout` for it to open.
-    /// Frames must then come at least every `timeout`. `stop` being raised makes
-    /// `next_frame` fail with [`SafetyError::Stopped`].
+    /// Frames must then come at least every `timeout`. Once `stop` is raised the stream
+    /// ends (`next_frame` returns `Ok(None)`).
     pub fn spawn<F>(
         open: F,
         open_timeout: Duration,
@@ -173,8 +171,11 @@ impl TimedCamera {
 
 impl Camera for TimedCamera {
     fn next_frame(&mut self) -> Result<Option<Frame>, BodyError> {
+        // A requested stop ends the stream: a replay stops the robot, a teaching run
+        // keeps what it has taught.
         if self.stop.is_raised() {
-            return Err(Box::new(SafetyError::Stopped));
+            self.ended = true;
+            return Ok(None);
         }
         if self.ended {
             return Ok(None);
@@ -306,11 +307,10 @@ mod tests {
         .unwrap();
         stop.raise();
         assert!(
-            cam.next_frame()
-                .unwrap_err()
-                .to_string()
-                .contains("stopped")
+            cam.next_frame().unwrap().is_none(),
+            "a stop ends the stream"
         );
+        assert!(cam.next_frame().unwrap().is_none());
         let err = TimedCamera::spawn(
             || Err("no such camera".into()),
             Duration::from_secs(1),

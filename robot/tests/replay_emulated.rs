@@ -53,12 +53,16 @@ fn recorded(dir: &Path) -> Box<dyn Camera> {
 }
 
 fn timed(dir: &Path) -> TimedCamera {
+    timed_with(dir, StopSignal::new())
+}
+
+fn timed_with(dir: &Path, stop: StopSignal) -> TimedCamera {
     let dir = dir.to_path_buf();
     TimedCamera::spawn(
         move || Ok(recorded(&dir)),
         Duration::from_secs(2),
         Duration::from_secs(1),
-        StopSignal::new(),
+        stop,
     )
     .unwrap()
 }
@@ -308,4 +312,41 @@ fn ctrl_c_during_replay_stops_and_closes() {
     assert_eq!(report.outcome.end, ReplayEnd::Aborted);
     assert!(report.outcome.frames < 30);
     assert_left_safe(&rig);
+}
+
+#[test]
+fn the_operator_quitting_ends_teaching_and_keeps_the_route() {
+    let tmp = tempfile::tempdir().unwrap();
+    write_frames(tmp.path(), &forward_frames(36, 0.01));
+    let rig = tcp_rig(EmulatorConfig::default());
+    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    // The camera shares the stop signal, as in the CLI: quitting must end the stream,
+    // not fail it, so the route taught so far is kept.
+    let stop = StopSignal::new();
+    let mut camera = timed_with(tmp.path(), stop.clone());
+    let mut frames = 0;
+    let route = run::teach(
+        robot,
+        &mut camera,
+        Teacher::new(TeachConfig::default()).unwrap(),
+        &stop,
+        None,
+        |robot, _stop| {
+            robot
+                .set_velocity(Velocity {
+                    forward_mps: 0.1,
+                    turn_rate_dps: 4.0,
+                })
+                .map_err(|e| e.to_string())?;
+            // The operator presses q after about 1.5 s (22 frames at 15 fps).
+            std::thread::sleep(Duration::from_millis(1500));
+            Ok(())
+        },
+        |_, _, _| frames += 1,
+    )
+    .unwrap();
+    assert!(frames >= 15 && frames < 36, "{frames} frames");
+    assert!(!route.segments.is_empty());
+    let state = assert_left_safe(&rig);
+    assert!(state.th_rad > 0.0, "turned left while teaching");
 }
