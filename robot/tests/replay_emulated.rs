@@ -345,7 +345,7 @@ fn the_operator_quitting_ends_teaching_and_keeps_the_route() {
         |_, _, _| frames += 1,
     )
     .unwrap();
-    assert!(frames >= 15 && frames < 36, "{frames} frames");
+    assert!((15..36).contains(&frames), "{frames} frames");
     assert!(!route.segments.is_empty());
     let state = assert_left_safe(&rig);
     assert!(state.th_rad > 0.0, "turned left while teaching");
