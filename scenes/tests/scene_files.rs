@@ -191,3 +191,18 @@ fn load_names_the_file() {
     let missing = Scene::load(dir.path().join("none.toml")).unwrap_err();
     assert!(matches!(missing, SceneError::Io { .. }));
 }
+
+#[test]
+fn every_world_file_loads() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"));
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") && !path.ends_with("Cargo.toml") {
+            let s = Scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            assert!(!s.name.is_empty(), "{} has no name", path.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 3, "expected the world files in scenes/, found {n}");
+}

@@ -4,3 +4,5 @@ pub mod base;
 pub mod physics;
 pub mod seam;
 pub mod teacher;
+pub mod camera;
+pub mod render;

@@ -1,0 +1,408 @@
+//! Scene → triangles: every static surface into one vertex buffer (one draw call), each
+//! occluder into its own local-frame mesh; materials into layers of one texture array.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use qualnav_scenes::texture::{self, Texture};
+use qualnav_scenes::{Material, OccluderShape, Pose, Scene, TextureName};
+
+use super::RenderError;
+
+/// One vertex as the shaders read it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Vertex {
+    pub position: [f32; 3],
+    pub normal: [f32; 3],
+    pub uv: [f32; 2],
+    pub tint: [f32; 3],
+    pub layer: u32,
+}
+
+/// Where a material's texels come from.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+enum TexKey {
+    Procedural(TextureName, u64),
+    Image(PathBuf),
+}
+
+/// Texture layers in first-use order.
+#[derive(Default)]
+pub struct Layers {
+    index: HashMap<TexKey, u32>,
+    pub textures: Vec<Texture>,
+}
+
+impl Layers {
+    fn layer(&mut self, scene: &Scene, m: &Material) -> Result<u32, RenderError> {
+        let key = match (&m.texture, &m.image) {
+            (_, Some(path)) => TexKey::Image(scene.resolve(path)),
+            (Some(name), None) => TexKey::Procedural(*name, m.seed),
+            (None, None) => TexKey::Procedural(TextureName::Plain, 0),
+        };
+        if let Some(&i) = self.index.get(&key) {
+            return Ok(i);
+        }
+        let tex = match &key {
+            TexKey::Procedural(name, seed) => texture::generate(*name, *seed),
+            TexKey::Image(path) => {
+                texture::load_image(path).map_err(|e| RenderError::Texture(e.to_string()))?
+            }
+        };
+        let i = self.textures.len() as u32;
+        self.textures.push(tex);
+        self.index.insert(key, i);
+        Ok(i)
+    }
+}
+
+/// A mesh builder for one material.
+struct Painter<'a> {
+    out: &'a mut Vec<Vertex>,
+    tint: [f32; 3],
+    layer: u32,
+    tile: Option<[f64; 2]>,
+}
+
+impl Painter<'_> {
+    /// Texture coordinates for surface coordinates `(s, t)` metres on a face of size
+    /// `(w, h)`: repeats every `tile_m`, or the whole face once.
+    fn uv(&self, s: f64, t: f64, w: f64, h: f64) -> [f32; 2] {
+        match self.tile {
+            Some([tu, tv]) => [(s / tu) as f32, (t / tv) as f32],
+            None => [(s / w) as f32, (t / h) as f32],
+        }
+    }
+
+    fn vertex(&mut self, p: [f64; 3], n: [f64; 3], uv: [f32; 2]) {
+        self.out.push(Vertex {
+            position: [p[0] as f32, p[1] as f32, p[2] as f32],
+            normal: [n[0] as f32, n[1] as f32, n[2] as f32],
+            uv,
+            tint: self.tint,
+            layer: self.layer,
+        });
+    }
+
+    /// A planar quad with corners `o`, `o + a`, `o + a + b`, `o + b`; `u` along `a` and
+    /// `v` along `b`, metres; normal `a × b`.
+    fn quad(&mut self, o: [f64; 3], a: [f64; 3], b: [f64; 3]) {
+        let (la, lb) = (norm(a), norm(b));
+        let n = normalize(cross(a, b));
+        let p = |i: f64, j: f64| add(o, add(scale(a, i), scale(b, j)));
+        let c = [
+            (p(0.0, 0.0), self.uv(0.0, 0.0, la, lb)),
+            (p(1.0, 0.0), self.uv(la, 0.0, la, lb)),
+            (p(1.0, 1.0), self.uv(la, lb, la, lb)),
+            (p(0.0, 1.0), self.uv(0.0, lb, la, lb)),
+        ];
+        for k in [0, 1, 2, 0, 2, 3] {
+            self.vertex(c[k].0, n, c[k].1);
+        }
+    }
+
+    fn triangle(&mut self, p: [[f64; 3]; 3], uv: [[f32; 2]; 3]) {
+        let n = normalize(cross(sub(p[1], p[0]), sub(p[2], p[0])));
+        for k in 0..3 {
+            self.vertex(p[k], n, uv[k]);
+        }
+    }
+
+    /// A box with its bottom-face centre at the origin, in local axes.
+    fn cuboid(&mut self, size: [f64; 3]) {
+        let [sx, sy, sz] = size;
+        let (hx, hy) = (sx / 2.0, sy / 2.0);
+        // Sides: u along the bottom edge (counter-clockwise seen from outside), v from
+        // the top edge downwards.
+        self.quad([-hx, -hy, sz], [sx, 0.0, 0.0], [0.0, 0.0, -sz]); // -y face
+        self.quad([hx, -hy, sz], [0.0, sy, 0.0], [0.0, 0.0, -sz]); // +x face
+        self.quad([hx, hy, sz], [-sx, 0.0, 0.0], [0.0, 0.0, -sz]); // +y face
+        self.quad([-hx, hy, sz], [0.0, -sy, 0.0], [0.0, 0.0, -sz]); // -x face
+        self.quad([-hx, -hy, sz], [0.0, sy, 0.0], [sx, 0.0, 0.0]); // top (normal +z)
+    }
+
+    /// An upright cylinder on the origin.
+    fn cylinder(&mut self, radius: f64, height: f64) {
+        // Enough segments that the silhouette reads as round at 320×240.
+        let n = 20;
+        let circ = std::f64::consts::TAU * radius;
+        let at = |k: usize| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            (a.cos() * radius, a.sin() * radius, a)
+        };
+        for k in 0..n {
+            let (x0, y0, a0) = at(k);
+            let (x1, y1, a1) = at(k + 1);
+            let (n0, n1) = ([a0.cos(), a0.sin(), 0.0], [a1.cos(), a1.sin(), 0.0]);
+            let (s0, s1) = (circ * k as f64 / n as f64, circ * (k + 1) as f64 / n as f64);
+            let v = [
+                ([x0, y0, height], n0, self.uv(s0, 0.0, circ, height)),
+                ([x1, y1, height], n1, self.uv(s1, 0.0, circ, height)),
+                ([x1, y1, 0.0], n1, self.uv(s1, height, circ, height)),
+                ([x0, y0, 0.0], n0, self.uv(s0, height, circ, height)),
+            ];
+            for i in [0, 3, 2, 0, 2, 1] {
+                self.vertex(v[i].0, v[i].1, v[i].2);
+            }
+            let d = 2.0 * radius;
+            self.triangle(
+                [[0.0, 0.0, height], [x0, y0, height], [x1, y1, height]],
+                [
+                    self.uv(radius, radius, d, d),
+                    self.uv(x0 + radius, y0 + radius, d, d),
+                    self.uv(x1 + radius, y1 + radius, d, d),
+                ],
+            );
+        }
+    }
+}
+
+fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn scale(a: [f64; 3], k: f64) -> [f64; 3] {
+    [a[0] * k, a[1] * k, a[2] * k]
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn norm(a: [f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+fn normalize(a: [f64; 3]) -> [f64; 3] {
+    let n = norm(a).max(1e-30);
+    scale(a, 1.0 / n)
+}
+
+/// Moves vertices `from..` from an object's local frame into the world.
+fn place(out: &mut [Vertex], pose: &Pose) {
+    let (s, c) = pose.yaw_deg.to_radians().sin_cos();
+    let t = pose.position_m;
+    for v in out {
+        let [x, y, z] = v.position.map(f64::from);
+        v.position = [
+            (c * x - s * y + t[0]) as f32,
+            (s * x + c * y + t[1]) as f32,
+            (z + t[2]) as f32,
+        ];
+        let [nx, ny, nz] = v.normal.map(f64::from);
+        v.normal = [
+            (c * nx - s * ny) as f32,
+            (s * nx + c * ny) as f32,
+            nz as f32,
+        ];
+    }
+}
+
+/// The triangles of a scene.
+pub struct WorldMesh {
+    /// All static surfaces, world coordinates.
+    pub statics: Vec<Vertex>,
+    /// The first `casters` static vertices cast shadows (everything but flat ground).
+    pub casters: usize,
+    /// Each occluder in its own frame (x along travel, bottom-face centre at origin).
+    pub occluders: Vec<Vec<Vertex>>,
+    pub layers: Layers,
+    /// Static objects with a texture (for the benchmark's description).
+    pub textured_objects: usize,
+}
+
+/// Builds every surface of `scene`.
+pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
+    let mut layers = Layers::default();
+    let mut statics = Vec::new();
+    let mut objects = 0;
+    let painter = |layers: &mut Layers, m: &Material| {
+        let layer = layers.layer(scene, m)?;
+        Ok::<_, RenderError>((layer, m.tint, m.tile_m))
+    };
+
+    for ramp in &scene.ramps {
+        let (layer, tint, tile) = painter(&mut layers, &ramp.material)?;
+        let start = statics.len();
+        let mut p = Painter {
+            out: &mut statics,
+            tint,
+            layer,
+            tile,
+        };
+        let (l, w, h) = (ramp.length_m, ramp.width_m, ramp.rise_m);
+        let hw = w / 2.0;
+        // Local: x up the slope from the foot edge at x = 0, y across.
+        p.quad([0.0, hw, 0.0], [l, 0.0, h], [0.0, -w, 0.0]); // running surface
+        p.quad([l, hw, h], [0.0, -w, 0.0], [0.0, 0.0, -h]); // high end (faces +x)
+        let uvs = |p: &Painter, pts: [[f64; 3]; 3]| pts.map(|q| p.uv(q[0], h - q[2], l, h));
+        let right = [[0.0, -hw, 0.0], [l, -hw, 0.0], [l, -hw, h]];
+        let uv_r = uvs(&p, right);
+        p.triangle(right, uv_r);
+        let left = [[0.0, hw, 0.0], [l, hw, h], [l, hw, 0.0]];
+        let uv_l = uvs(&p, left);
+        p.triangle(left, uv_l);
+        place(&mut statics[start..], &ramp.pose);
+        objects += 1;
+    }
+    for hf in &scene.heightfields {
+        let (layer, tint, tile) = painter(&mut layers, &hf.material)?;
+        let mut p = Painter {
+            out: &mut statics,
+            tint,
+            layer,
+            tile,
+        };
+        let rows = hf.heights_m.len();
+        let cols = hf.heights_m[0].len();
+        let c = hf.cell_m;
+        let (w, h) = ((cols - 1) as f64 * c, (rows - 1) as f64 * c);
+        let at = |r: usize, k: usize| {
+            [
+                hf.origin_m[0] + k as f64 * c,
+                hf.origin_m[1] + r as f64 * c,
+                hf.heights_m[r][k],
+            ]
+        };
+        // Smooth normals from central differences.
+        let normal = |r: usize, k: usize| {
+            let zx = hf.heights_m[r][(k + 1).min(cols - 1)] - hf.heights_m[r][k.saturating_sub(1)];
+            let zy = hf.heights_m[(r + 1).min(rows - 1)][k] - hf.heights_m[r.saturating_sub(1)][k];
+            normalize([-zx / (2.0 * c), -zy / (2.0 * c), 1.0])
+        };
+        for r in 0..rows - 1 {
+            for k in 0..cols - 1 {
+                for (rr, kk) in [
+                    (r, k),
+                    (r, k + 1),
+                    (r + 1, k + 1),
+                    (r, k),
+                    (r + 1, k + 1),
+                    (r + 1, k),
+                ] {
+                    let q = at(rr, kk);
+                    let uv = p.uv(q[0] - hf.origin_m[0], q[1] - hf.origin_m[1], w, h);
+                    p.vertex(q, normal(rr, kk), uv);
+                }
+            }
+        }
+    }
+    for b in &scene.boxes {
+        let (layer, tint, tile) = painter(&mut layers, &b.material)?;
+        let start = statics.len();
+        Painter {
+            out: &mut statics,
+            tint,
+            layer,
+            tile,
+        }
+        .cuboid(b.size_m);
+        place(&mut statics[start..], &b.pose);
+        objects += 1;
+    }
+    for cy in &scene.cylinders {
+        let (layer, tint, tile) = painter(&mut layers, &cy.material)?;
+        let start = statics.len();
+        Painter {
+            out: &mut statics,
+            tint,
+            layer,
+            tile,
+        }
+        .cylinder(cy.radius_m, cy.height_m);
+        place(&mut statics[start..], &cy.pose);
+        objects += 1;
+    }
+    for b in &scene.billboards {
+        let (layer, tint, tile) = painter(&mut layers, &b.material)?;
+        let start = statics.len();
+        let [w, h] = b.size_m;
+        // In the local x–z plane, facing -y; u left to right seen from -y, v downwards.
+        Painter {
+            out: &mut statics,
+            tint,
+            layer,
+            tile,
+        }
+        .quad([-w / 2.0, 0.0, h], [w, 0.0, 0.0], [0.0, 0.0, -h]);
+        place(&mut statics[start..], &b.pose);
+        objects += 1;
+    }
+    for mesh in &scene.meshes {
+        let (layer, tint, tile) = painter(&mut layers, &mesh.material)?;
+        let path = scene.resolve(&mesh.file);
+        let tri =
+            qualnav_scenes::mesh::load_obj(&path).map_err(|e| RenderError::Mesh(e.to_string()))?;
+        let start = statics.len();
+        let mut p = Painter {
+            out: &mut statics,
+            tint,
+            layer,
+            tile,
+        };
+        for t in &tri.triangles {
+            let pts = t.map(|i| scale(tri.positions[i as usize], mesh.scale));
+            let uvs = t.map(|i| {
+                let [u, v] = tri.uvs[i as usize];
+                match tile {
+                    // Tiled materials ignore the file's coordinates: planar map in metres.
+                    Some([tu, tv]) => [(pts[0][0] / tu) as f32, (pts[0][1] / tv) as f32],
+                    None => [u as f32, 1.0 - v as f32],
+                }
+            });
+            p.triangle(pts, uvs);
+        }
+        place(&mut statics[start..], &mesh.pose);
+        objects += 1;
+    }
+
+    // Flat ground last: it receives shadows but casts none onto anything above it, so
+    // the sun's pass draws only the vertices before it.
+    let casters = statics.len();
+    for plane in &scene.planes {
+        let (layer, tint, tile) = painter(&mut layers, &plane.material)?;
+        let mut p = Painter {
+            out: &mut statics,
+            tint,
+            layer,
+            tile,
+        };
+        let [cx, cy] = plane.center_m;
+        let [sx, sy] = plane.size_m;
+        p.quad(
+            [cx - sx / 2.0, cy - sy / 2.0, plane.z_m],
+            [sx, 0.0, 0.0],
+            [0.0, sy, 0.0],
+        );
+    }
+    let mut occluders = Vec::new();
+    for o in &scene.occluders {
+        let (layer, tint, tile) = painter(&mut layers, &o.material)?;
+        let mut out = Vec::new();
+        let mut p = Painter {
+            out: &mut out,
+            tint,
+            layer,
+            tile,
+        };
+        match o.shape {
+            OccluderShape::Box => p.cuboid(o.size_m),
+            OccluderShape::Cylinder => p.cylinder(o.size_m[0] / 2.0, o.size_m[2]),
+        }
+        occluders.push(out);
+    }
+    if layers.textures.is_empty() {
+        layers.layer(scene, &Material::default())?;
+    }
+    Ok(WorldMesh {
+        statics,
+        casters,
+        occluders,
+        layers,
+        textured_objects: objects,
+    })
+}

@@ -1,0 +1,120 @@
+//! The GPU device: picked from the environment (`WGPU_BACKEND`, `WGPU_ADAPTER_NAME`),
+//! falling back to whatever adapter exists; headless, no window, no surface. On a
+//! machine without a GPU that is Mesa's llvmpipe (GL/EGL) or lavapipe (Vulkan).
+
+use std::sync::{Arc, OnceLock};
+
+use super::RenderError;
+
+/// A device and queue with what was chosen.
+pub struct Gpu {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub adapter_info: wgpu::AdapterInfo,
+    pub limits: wgpu::Limits,
+}
+
+impl std::fmt::Debug for Gpu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Gpu({})", self.describe())
+    }
+}
+
+const INSTALL_HINT: &str = "headless rendering needs a GPU driver or Mesa's software \
+rasterisers: on Debian/Ubuntu `apt-get install mesa-vulkan-drivers libvulkan1` (Vulkan \
+lavapipe) or `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` (GL llvmpipe)";
+
+impl Gpu {
+    /// Opens a device on the adapter the environment asks for, else any adapter.
+    pub fn new() -> Result<Gpu, RenderError> {
+        pollster::block_on(Self::open())
+    }
+
+    /// One device per process, opened on first use (tests and the CLI share it).
+    pub fn shared() -> Result<Arc<Gpu>, RenderError> {
+        static SHARED: OnceLock<Result<Arc<Gpu>, String>> = OnceLock::new();
+        SHARED
+            .get_or_init(|| Gpu::new().map(Arc::new).map_err(|e| e.to_string()))
+            .clone()
+            .map_err(RenderError::NoAdapter)
+    }
+
+    /// "name (backend, device type)".
+    pub fn describe(&self) -> String {
+        let i = &self.adapter_info;
+        format!(
+            "{} ({:?}, {:?}, driver {} {})",
+            i.name, i.backend, i.device_type, i.driver, i.driver_info
+        )
+    }
+
+    async fn open() -> Result<Gpu, RenderError> {
+        let wanted = wgpu::Backends::from_env();
+        let backends = wanted.unwrap_or(wgpu::Backends::all());
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = backends;
+        let instance = wgpu::Instance::new(desc);
+        let mut adapters = instance.enumerate_adapters(backends).await;
+        if adapters.is_empty() && wanted.is_some() {
+            log::warn!("no adapter for WGPU_BACKEND={backends:?}; trying every backend");
+            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+            desc.backends = wgpu::Backends::all();
+            let all = wgpu::Instance::new(desc);
+            adapters = all.enumerate_adapters(wgpu::Backends::all()).await;
+        }
+        if adapters.is_empty() {
+            return Err(RenderError::NoAdapter(format!(
+                "no graphics adapter found; {INSTALL_HINT}"
+            )));
+        }
+        if let Ok(name) = std::env::var("WGPU_ADAPTER_NAME") {
+            let needle = name.to_lowercase();
+            let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+            adapters.retain(|a| a.get_info().name.to_lowercase().contains(&needle));
+            if adapters.is_empty() {
+                return Err(RenderError::NoAdapter(format!(
+                    "WGPU_ADAPTER_NAME={name} matches none of the adapters {names:?}"
+                )));
+            }
+        }
+        // Prefer real GPUs, then Vulkan over GL (lavapipe is faster than llvmpipe's GL).
+        let rank = |a: &wgpu::Adapter| {
+            let i = a.get_info();
+            let kind = match i.device_type {
+                wgpu::DeviceType::DiscreteGpu => 0,
+                wgpu::DeviceType::IntegratedGpu => 1,
+                wgpu::DeviceType::VirtualGpu => 2,
+                wgpu::DeviceType::Cpu => 3,
+                wgpu::DeviceType::Other => 4,
+            };
+            let backend = match i.backend {
+                wgpu::Backend::Vulkan | wgpu::Backend::Metal | wgpu::Backend::Dx12 => 0,
+                _ => 1,
+            };
+            (kind, backend)
+        };
+        adapters.sort_by_key(rank);
+        let adapter = adapters.swap_remove(0);
+        let adapter_info = adapter.get_info();
+        let limits = adapter.limits();
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("qualnav-sim"),
+                required_features: wgpu::Features::empty(),
+                required_limits: limits.clone(),
+                experimental_features: wgpu::ExperimentalFeatures::disabled(),
+                memory_hints: wgpu::MemoryHints::Performance,
+                trace: wgpu::Trace::Off,
+            })
+            .await
+            .map_err(|e| RenderError::Device(format!("{}: {e}", adapter_info.name)))?;
+        let gpu = Gpu {
+            device,
+            queue,
+            adapter_info,
+            limits,
+        };
+        log::info!("renderer adapter: {}", gpu.describe());
+        Ok(gpu)
+    }
+}

@@ -1,0 +1,1377 @@
+//! The off-screen renderer: the simulated robot's eyes (DESIGN.md "The simulator").
+//!
+//! Per frame: a depth-only pass from the sun into a shadow map, the sky and the lit,
+//! textured, depth-tested world into a floating-point image that covers the lens's
+//! undistorted field (supersampled), then the sensor pass — the lens remap (true
+//! inverse distortion on the GPU), pixel-area integration, vignetting, gain, noise,
+//! gamma, 8-bit clipping — and a read-back of gray (for the navigator, paper §III) and
+//! RGB (for viewing). GPU resources are made once; a frame only writes uniforms.
+
+pub mod geometry;
+mod gpu;
+
+use std::sync::Arc;
+
+pub use gpu::Gpu;
+use qualnav::image::GrayImage;
+use qualnav_scenes::{LightKey, Lighting, Occluder, Scene, Sky};
+use thiserror::Error;
+use wgpu::util::DeviceExt;
+
+use crate::camera::{CameraModel, Lens, Pose3};
+
+/// Why rendering failed.
+#[derive(Debug, Error)]
+pub enum RenderError {
+    #[error("{0}")]
+    NoAdapter(String),
+    #[error("cannot open the GPU device: {0}")]
+    Device(String),
+    #[error("texture: {0}")]
+    Texture(String),
+    #[error("mesh: {0}")]
+    Mesh(String),
+    #[error("camera model: {0}")]
+    Camera(String),
+    #[error("reading the frame back from the GPU failed: {0}")]
+    Readback(String),
+}
+
+/// One rendered camera frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Simulated time of the exposure, seconds.
+    pub time_s: f64,
+    /// 8-bit gray, what the navigator sees.
+    pub gray: GrayImage,
+    /// 8-bit RGB, row-major, for viewing.
+    pub rgb: Vec<u8>,
+    /// The sensor gain this frame was exposed with.
+    pub gain: f64,
+}
+
+impl Frame {
+    /// Mean gray level, 0..=255.
+    pub fn mean_gray(&self) -> f64 {
+        let p = self.gray.pixels();
+        p.iter().map(|&v| v as f64).sum::<f64>() / p.len() as f64
+    }
+}
+
+/// Side of the sun's shadow map, texels, and the half-width of ground it covers, metres.
+const SHADOW_SIZE: u32 = 1024;
+const SHADOW_HALF_M: f64 = 30.0;
+/// Depth range of the sun's orthographic view, metres.
+const SHADOW_DEPTH_M: f64 = 400.0;
+const NEAR_M: f64 = 0.05;
+const FAR_M: f64 = 1000.0;
+/// The perspective render holds exposed radiance (gain applied), clipped at 1 like the
+/// sensor's full well, sRGB-encoded for 8-bit precision in the shadows.
+const HDR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const LENS_MAP_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const MAX_SUBFRAMES: usize = 8;
+const GLOBALS_STRIDE: u64 = 512;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Globals {
+    view_proj: [[f32; 4]; 4],
+    light_view_proj: [[f32; 4]; 4],
+    sun: [f32; 4],
+    light: [f32; 4],
+    cloud: [f32; 4],
+    cloud_offset: [f32; 4],
+    zenith: [f32; 4],
+    horizon: [f32; 4],
+    cam_right: [f32; 4],
+    cam_down: [f32; 4],
+    cam_fwd: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct SensorUniform {
+    size: [f32; 4],
+    lens: [f32; 4],
+    render: [f32; 4],
+    noise: [f32; 4],
+    seed: [u32; 4],
+}
+
+/// A 4×4 matrix, row-major, f64.
+type Mat4 = [[f64; 4]; 4];
+
+fn mat_mul(a: &Mat4, b: &Mat4) -> Mat4 {
+    let mut r = [[0.0; 4]; 4];
+    for (i, row) in r.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = (0..4).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    r
+}
+
+fn pose_to_mat(p: &Pose3) -> Mat4 {
+    let r = &p.rotation;
+    let t = &p.translation_m;
+    [
+        [r[0][0], r[0][1], r[0][2], t[0]],
+        [r[1][0], r[1][1], r[1][2], t[1]],
+        [r[2][0], r[2][1], r[2][2], t[2]],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+}
+
+/// Column-major f32, as WGSL's `mat4x4` reads it.
+fn to_gpu(m: &Mat4) -> [[f32; 4]; 4] {
+    let mut c = [[0.0f32; 4]; 4];
+    for (i, row) in m.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            c[j][i] = *v as f32;
+        }
+    }
+    c
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn normalize(a: [f64; 3]) -> [f64; 3] {
+    let n = dot(a, a).sqrt().max(1e-30);
+    [a[0] / n, a[1] / n, a[2] / n]
+}
+
+/// Rotation matrix → unit quaternion `[w, x, y, z]`.
+fn quat_from(r: &[[f64; 3]; 3]) -> [f64; 4] {
+    let tr = r[0][0] + r[1][1] + r[2][2];
+    let q = if tr > 0.0 {
+        let s = (tr + 1.0).sqrt() * 2.0;
+        [
+            0.25 * s,
+            (r[2][1] - r[1][2]) / s,
+            (r[0][2] - r[2][0]) / s,
+            (r[1][0] - r[0][1]) / s,
+        ]
+    } else if r[0][0] > r[1][1] && r[0][0] > r[2][2] {
+        let s = (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt() * 2.0;
+        [
+            (r[2][1] - r[1][2]) / s,
+            0.25 * s,
+            (r[0][1] + r[1][0]) / s,
+            (r[0][2] + r[2][0]) / s,
+        ]
+    } else if r[1][1] > r[2][2] {
+        let s = (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt() * 2.0;
+        [
+            (r[0][2] - r[2][0]) / s,
+            (r[0][1] + r[1][0]) / s,
+            0.25 * s,
+            (r[1][2] + r[2][1]) / s,
+        ]
+    } else {
+        let s = (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt() * 2.0;
+        [
+            (r[1][0] - r[0][1]) / s,
+            (r[0][2] + r[2][0]) / s,
+            (r[1][2] + r[2][1]) / s,
+            0.25 * s,
+        ]
+    };
+    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    q.map(|v| v / n)
+}
+
+/// Pose between `a` (f = 0) and `b` (f = 1): linear position, normalised-lerp rotation.
+fn interpolate(a: &Pose3, b: &Pose3, f: f64) -> Pose3 {
+    let (qa, mut qb) = (quat_from(&a.rotation), quat_from(&b.rotation));
+    if qa.iter().zip(&qb).map(|(x, y)| x * y).sum::<f64>() < 0.0 {
+        qb = qb.map(|v| -v);
+    }
+    let q: Vec<f64> = qa.iter().zip(&qb).map(|(x, y)| x + (y - x) * f).collect();
+    let t = a.translation_m;
+    let u = b.translation_m;
+    Pose3::from_quaternion(
+        [q[0], q[1], q[2], q[3]],
+        [
+            t[0] + (u[0] - t[0]) * f,
+            t[1] + (u[1] - t[1]) * f,
+            t[2] + (u[2] - t[2]) * f,
+        ],
+    )
+}
+
+/// Off-screen renderer of one scene through one camera model.
+pub struct Renderer {
+    gpu: Arc<Gpu>,
+    camera: CameraModel,
+    lighting: Lighting,
+    sky: Sky,
+    occluders: Vec<Occluder>,
+    // Render target geometry (pixels) and focal length (pixels per normalised unit).
+    render_size: [u32; 2],
+    render_focal_px: f64,
+    subframes: usize,
+
+    shadow_pipeline: wgpu::RenderPipeline,
+    world_pipeline: wgpu::RenderPipeline,
+    world_blend_pipeline: wgpu::RenderPipeline,
+    sky_pipeline: wgpu::RenderPipeline,
+    sky_blend_pipeline: wgpu::RenderPipeline,
+    sensor_pipeline: wgpu::RenderPipeline,
+
+    globals_buffer: wgpu::Buffer,
+    globals_bind: wgpu::BindGroup,
+    model_buffer: wgpu::Buffer,
+    model_bind: wgpu::BindGroup,
+    model_stride: u64,
+    material_bind: wgpu::BindGroup,
+    sensor_buffer: wgpu::Buffer,
+    sensor_bind: wgpu::BindGroup,
+
+    static_vertices: wgpu::Buffer,
+    static_count: u32,
+    caster_count: u32,
+    occluder_vertices: Vec<(wgpu::Buffer, u32)>,
+
+    shadow_view: wgpu::TextureView,
+    hdr_view: wgpu::TextureView,
+    depth_view: wgpu::TextureView,
+    output: wgpu::Texture,
+    output_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    padded_row_bytes: u32,
+
+    gain: f64,
+    previous: Option<(f64, Pose3)>,
+    /// Triangles in the world's static geometry plus occluders.
+    pub triangles: usize,
+    /// Static objects drawn with a texture.
+    pub textured_objects: usize,
+}
+
+impl Renderer {
+    /// Builds every GPU resource for `scene` seen through `camera`, on the shared device.
+    pub fn new(scene: &Scene, camera: &CameraModel) -> Result<Renderer, RenderError> {
+        Self::with_gpu(Gpu::shared()?, scene, camera)
+    }
+
+    /// As [`new`](Self::new), on a given device.
+    pub fn with_gpu(
+        gpu: Arc<Gpu>,
+        scene: &Scene,
+        camera: &CameraModel,
+    ) -> Result<Renderer, RenderError> {
+        camera.validate().map_err(RenderError::Camera)?;
+        let world = geometry::build(scene)?;
+        let device = &gpu.device;
+        let queue = &gpu.queue;
+
+        // The perspective render must cover every ray the lens maps into the image.
+        let ss = camera.supersample as f64;
+        let mut focal = camera.focal_px() * ss;
+        let [ex, ey] = camera.undistorted_extent();
+        // 2048: the lens map stores render-pixel integers in f16, exact up to 2048.
+        let max_side = gpu.limits.max_texture_dimension_2d.min(2048) as f64;
+        let need = |f: f64| [(2.0 * ex * f).ceil() + 4.0, (2.0 * ey * f).ceil() + 4.0];
+        let mut size = need(focal);
+        if size[0] > max_side || size[1] > max_side {
+            // Very wide lenses: fewer pixels per ray at the centre rather than no image.
+            focal *= (max_side - 4.0) / size[0].max(size[1]);
+            size = need(focal);
+        }
+        let render_size = [size[0] as u32, size[1] as u32];
+
+        let world_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("world.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("world.wgsl").into()),
+        });
+        let sensor_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("sensor.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("sensor.wgsl").into()),
+        });
+
+        let uniform_entry = |binding, visibility, dynamic| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: dynamic,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let vf = wgpu::ShaderStages::VERTEX_FRAGMENT;
+        let globals_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("globals"),
+            entries: &[uniform_entry(0, vf, true)],
+        });
+        let model_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("model"),
+            entries: &[uniform_entry(0, wgpu::ShaderStages::VERTEX, true)],
+        });
+        let fs = wgpu::ShaderStages::FRAGMENT;
+        let material_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("material"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: fs,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2Array,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: fs,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: fs,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 3,
+                    visibility: fs,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+            ],
+        });
+        let sensor_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("sensor"),
+            entries: &[
+                uniform_entry(0, fs, false),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: fs,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: fs,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 3,
+                    visibility: fs,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+            ],
+        });
+
+        let world_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("world"),
+            bind_group_layouts: &[
+                Some(&globals_layout),
+                Some(&model_layout),
+                Some(&material_layout),
+            ],
+            immediate_size: 0,
+        });
+        let shadow_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("shadow"),
+            bind_group_layouts: &[Some(&globals_layout), Some(&model_layout)],
+            immediate_size: 0,
+        });
+        let sensor_pipeline_layout =
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("sensor"),
+                bind_group_layouts: &[Some(&sensor_layout)],
+                immediate_size: 0,
+            });
+
+        let vertex_layout = wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<geometry::Vertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &wgpu::vertex_attr_array![
+                0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Float32x3, 4 => Uint32
+            ],
+        };
+        let depth_state = |write: bool, compare| wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(write),
+            depth_compare: Some(compare),
+            stencil: wgpu::StencilState::default(),
+            bias: wgpu::DepthBiasState::default(),
+        };
+        let no_cull = wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            cull_mode: None,
+            ..Default::default()
+        };
+        let shadow_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow"),
+            layout: Some(&shadow_layout),
+            vertex: wgpu::VertexState {
+                module: &world_shader,
+                entry_point: Some("vs_shadow"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout.clone())],
+            },
+            primitive: no_cull,
+            depth_stencil: Some(depth_state(true, wgpu::CompareFunction::Less)),
+            multisample: Default::default(),
+            fragment: None,
+            multiview_mask: None,
+            cache: None,
+        });
+        let additive = wgpu::BlendState {
+            color: wgpu::BlendComponent {
+                src_factor: wgpu::BlendFactor::One,
+                dst_factor: wgpu::BlendFactor::One,
+                operation: wgpu::BlendOperation::Add,
+            },
+            alpha: wgpu::BlendComponent::REPLACE,
+        };
+        let make_world = |blend: Option<wgpu::BlendState>| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("world"),
+                layout: Some(&world_layout),
+                vertex: wgpu::VertexState {
+                    module: &world_shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(vertex_layout.clone())],
+                },
+                primitive: no_cull,
+                depth_stencil: Some(depth_state(true, wgpu::CompareFunction::Less)),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &world_shader,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: HDR_FORMAT,
+                        blend,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let make_sky = |blend: Option<wgpu::BlendState>| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("sky"),
+                layout: Some(&world_layout),
+                vertex: wgpu::VertexState {
+                    module: &world_shader,
+                    entry_point: Some("vs_sky"),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState::default(),
+                // Drawn first at the far plane; geometry overwrites it.
+                depth_stencil: Some(depth_state(false, wgpu::CompareFunction::LessEqual)),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &world_shader,
+                    entry_point: Some("fs_sky"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: HDR_FORMAT,
+                        blend,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let world_pipeline = make_world(None);
+        let world_blend_pipeline = make_world(Some(additive));
+        let sky_pipeline = make_sky(None);
+        let sky_blend_pipeline = make_sky(Some(additive));
+        let ss_constant = [("SS", camera.supersample as f64)];
+        let make_sensor = |entry: &str, format| {
+            let options = wgpu::PipelineCompilationOptions {
+                constants: &ss_constant,
+                ..Default::default()
+            };
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&sensor_pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &sensor_shader,
+                    entry_point: Some("vs_full"),
+                    compilation_options: options.clone(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: None,
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &sensor_shader,
+                    entry_point: Some(entry),
+                    compilation_options: options,
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let sensor_pipeline = make_sensor("fs_sensor", OUT_FORMAT);
+        let lens_map_pipeline = make_sensor("fs_lensmap", LENS_MAP_FORMAT);
+
+        // Uniform buffers with one slot per sub-frame (globals) and per drawn model.
+        let subframes = camera
+            .motion_blur
+            .map_or(1, |m| m.samples as usize)
+            .min(MAX_SUBFRAMES);
+        let align = gpu.limits.min_uniform_buffer_offset_alignment as u64;
+        let globals_stride = GLOBALS_STRIDE.div_ceil(align) * align;
+        let model_stride = 64u64.div_ceil(align) * align;
+        let globals_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("globals"),
+            size: globals_stride * MAX_SUBFRAMES as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let model_slots = 1 + subframes * world.occluders.len();
+        let model_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("models"),
+            size: model_stride * model_slots as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let identity = to_gpu(&pose_to_mat(&Pose3::IDENTITY));
+        queue.write_buffer(&model_buffer, 0, bytemuck::cast_slice(&identity));
+        let globals_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("globals"),
+            layout: &globals_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &globals_buffer,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(std::mem::size_of::<Globals>() as u64),
+                }),
+            }],
+        });
+        let model_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("model"),
+            layout: &model_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &model_buffer,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(64),
+                }),
+            }],
+        });
+
+        // Albedo texture array with a full mip chain (box-filtered on the CPU).
+        let tex_size = qualnav_scenes::texture::TEXTURE_SIZE as u32;
+        let layers = world.layers.textures.len() as u32;
+        if layers > gpu.limits.max_texture_array_layers {
+            return Err(RenderError::Texture(format!(
+                "{layers} distinct materials exceed the device's {} texture layers",
+                gpu.limits.max_texture_array_layers
+            )));
+        }
+        let mip_levels = tex_size.ilog2() + 1;
+        let albedo = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("albedo"),
+            size: wgpu::Extent3d {
+                width: tex_size,
+                height: tex_size,
+                depth_or_array_layers: gl_safe_layers(layers),
+            },
+            mip_level_count: mip_levels,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8UnormSrgb,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        for (layer, tex) in world.layers.textures.iter().enumerate() {
+            let mut level: Vec<[u8; 4]> = tex.rgba.clone();
+            let mut side = tex_size;
+            for mip in 0..mip_levels {
+                queue.write_texture(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &albedo,
+                        mip_level: mip,
+                        origin: wgpu::Origin3d {
+                            x: 0,
+                            y: 0,
+                            z: layer as u32,
+                        },
+                        aspect: wgpu::TextureAspect::All,
+                    },
+                    bytemuck::cast_slice(&level),
+                    wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(4 * side),
+                        rows_per_image: Some(side),
+                    },
+                    wgpu::Extent3d {
+                        width: side,
+                        height: side,
+                        depth_or_array_layers: 1,
+                    },
+                );
+                if side > 1 {
+                    level = downsample(&level, side as usize);
+                    side /= 2;
+                }
+            }
+        }
+        let albedo_view = albedo.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        let albedo_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("albedo"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            address_mode_w: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            ..Default::default()
+        });
+
+        let target = |label, size: [u32; 2], format, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: size[0],
+                    height: size[1],
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
+        let sampled = wgpu::TextureUsages::TEXTURE_BINDING;
+        let shadow = target(
+            "shadow",
+            [SHADOW_SIZE, SHADOW_SIZE],
+            DEPTH_FORMAT,
+            attach | sampled,
+        );
+        let shadow_view = shadow.create_view(&Default::default());
+        let shadow_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
+        let hdr = target("hdr", render_size, HDR_FORMAT, attach | sampled);
+        let hdr_view = hdr.create_view(&Default::default());
+        let depth = target("depth", render_size, DEPTH_FORMAT, attach);
+        let depth_view = depth.create_view(&Default::default());
+        let output = target(
+            "output",
+            [camera.width, camera.height],
+            OUT_FORMAT,
+            attach | wgpu::TextureUsages::COPY_SRC,
+        );
+        let output_view = output.create_view(&Default::default());
+        let padded_row_bytes = (4 * camera.width).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: padded_row_bytes as u64 * camera.height as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+
+        let material_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("material"),
+            layout: &material_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::TextureView(&albedo_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::Sampler(&albedo_sampler),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::TextureView(&shadow_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: wgpu::BindingResource::Sampler(&shadow_sampler),
+                },
+            ],
+        });
+        let sensor_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sensor"),
+            size: std::mem::size_of::<SensorUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let hdr_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("hdr"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        let ssu = camera.supersample;
+        let lens_map = target(
+            "lens map",
+            [camera.width * ssu, camera.height * ssu],
+            LENS_MAP_FORMAT,
+            attach | sampled,
+        );
+        let lens_map_view = lens_map.create_view(&Default::default());
+        // The map pass reads no lens map; a 1×1 stand-in fills the binding then.
+        let placeholder = target("placeholder", [1, 1], LENS_MAP_FORMAT, sampled);
+        let placeholder_view = placeholder.create_view(&Default::default());
+        let sensor_bind_with = |map: &wgpu::TextureView| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("sensor"),
+                layout: &sensor_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: sensor_buffer.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(&hdr_view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::Sampler(&hdr_sampler),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: wgpu::BindingResource::TextureView(map),
+                    },
+                ],
+            })
+        };
+        let map_bind = sensor_bind_with(&placeholder_view);
+        let sensor_bind = sensor_bind_with(&lens_map_view);
+
+        let vertex_buffer = |label, data: &[geometry::Vertex]| {
+            // An empty buffer is not allowed; a degenerate triangle stands in.
+            let fallback = [bytemuck::Zeroable::zeroed(); 3];
+            let contents = if data.is_empty() { &fallback[..] } else { data };
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: bytemuck::cast_slice(contents),
+                usage: wgpu::BufferUsages::VERTEX,
+            })
+        };
+        let static_vertices = vertex_buffer("static", &world.statics);
+        let occluder_vertices = world
+            .occluders
+            .iter()
+            .map(|v| (vertex_buffer("occluder", v), v.len() as u32))
+            .collect();
+        let triangles =
+            (world.statics.len() + world.occluders.iter().map(Vec::len).sum::<usize>()) / 3;
+
+        let renderer = Renderer {
+            camera: camera.clone(),
+            lighting: scene.lighting.clone(),
+            sky: scene.sky.clone(),
+            occluders: scene.occluders.clone(),
+            render_size,
+            render_focal_px: focal,
+            subframes,
+            shadow_pipeline,
+            world_pipeline,
+            world_blend_pipeline,
+            sky_pipeline,
+            sky_blend_pipeline,
+            sensor_pipeline,
+            globals_buffer,
+            globals_bind,
+            model_buffer,
+            model_bind,
+            model_stride,
+            material_bind,
+            sensor_buffer,
+            sensor_bind,
+            static_count: world.statics.len() as u32,
+            caster_count: world.casters as u32,
+            static_vertices,
+            occluder_vertices,
+            shadow_view,
+            hdr_view,
+            depth_view,
+            output,
+            output_view,
+            readback,
+            padded_row_bytes,
+            gain: camera.exposure_gain,
+            previous: None,
+            triangles,
+            textured_objects: world.textured_objects,
+            gpu,
+        };
+        renderer.draw_lens_map(&lens_map_pipeline, &map_bind, &lens_map_view);
+        Ok(renderer)
+    }
+
+    /// Computes the lens remap on the GPU, once: where each output sub-sample's ray
+    /// lands in the perspective render, and its vignetting.
+    fn draw_lens_map(
+        &self,
+        pipeline: &wgpu::RenderPipeline,
+        bind: &wgpu::BindGroup,
+        view: &wgpu::TextureView,
+    ) {
+        let sensor = self.sensor_uniform([0, 0]);
+        self.gpu
+            .queue
+            .write_buffer(&self.sensor_buffer, 0, bytemuck::bytes_of(&sensor));
+        let mut encoder = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("lens map"),
+            });
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("lens map"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, bind, &[]);
+            pass.draw(0..3, 0..1);
+        }
+        self.gpu.queue.submit([encoder.finish()]);
+    }
+
+    /// The device this renderer draws on.
+    pub fn gpu(&self) -> &Arc<Gpu> {
+        &self.gpu
+    }
+
+    /// The camera model.
+    pub fn camera(&self) -> &CameraModel {
+        &self.camera
+    }
+
+    /// The gain the next frame will be exposed with.
+    pub fn gain(&self) -> f64 {
+        self.gain
+    }
+
+    /// Size of the internal perspective render (pixels), before the lens remap.
+    pub fn render_size(&self) -> [u32; 2] {
+        self.render_size
+    }
+
+    /// Renders the frame the camera (mounted on the robot at `world_from_robot`) sees at
+    /// simulated time `time_s`. Occluders stand where their paths put them at that
+    /// time; with auto-gain the gain adapts from the previous frames.
+    pub fn render(&mut self, world_from_robot: &Pose3, time_s: f64) -> Result<Frame, RenderError> {
+        let world_from_camera = world_from_robot.compose(&self.camera.mount.robot_from_camera());
+        let light = self.lighting.at(time_s);
+
+        // Sub-frames over the exposure (motion blur): from the pose `exposure_s` before
+        // now (interpolated from the previous frame) to now.
+        let k = self.subframes;
+        let mut poses = Vec::with_capacity(k);
+        for s in 0..k {
+            let (t, pose) = match (self.camera.motion_blur, &self.previous) {
+                (Some(mb), Some((t0, p0))) if k > 1 && time_s > *t0 => {
+                    let back = mb.exposure_s * (k - 1 - s) as f64 / (k - 1) as f64;
+                    let f = (1.0 - back / (time_s - t0)).clamp(0.0, 1.0);
+                    (time_s - back, interpolate(p0, &world_from_camera, f))
+                }
+                _ => (time_s, world_from_camera),
+            };
+            poses.push((t, pose));
+        }
+        // The gain scales radiance before the 8-bit render target clips it, as exposure
+        // does before a sensor saturates; sub-frames share it.
+        let weight = (self.gain / k as f64) as f32;
+
+        let light_view_proj = self.light_matrix(&light, &world_from_camera);
+        let align = self.globals_stride();
+        for (s, (t, pose)) in poses.iter().enumerate() {
+            let globals = self.globals(&light, *t, pose, &light_view_proj, weight);
+            self.gpu.queue.write_buffer(
+                &self.globals_buffer,
+                s as u64 * align,
+                bytemuck::bytes_of(&globals),
+            );
+            for (o, occ) in self.occluders.iter().enumerate() {
+                let p = occ.pose_at(*t);
+                let m = Pose3::from_position_ypr(p.position_m, p.yaw_deg, 0.0, 0.0);
+                let slot = 1 + s * self.occluders.len() + o;
+                self.gpu.queue.write_buffer(
+                    &self.model_buffer,
+                    slot as u64 * self.model_stride,
+                    bytemuck::cast_slice(&to_gpu(&pose_to_mat(&m))),
+                );
+            }
+        }
+        let noise_seed = {
+            // The same camera seed and time give the same noise.
+            let h = self.camera.seed ^ time_s.to_bits().wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            [(h & 0xFFFF_FFFF) as u32, (h >> 32) as u32]
+        };
+        let sensor = self.sensor_uniform(noise_seed);
+        self.gpu
+            .queue
+            .write_buffer(&self.sensor_buffer, 0, bytemuck::bytes_of(&sensor));
+
+        let mut encoder = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame"),
+            });
+        {
+            // The sun's view at the current time (sub-frame k - 1).
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("shadow"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.shadow_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.shadow_pipeline);
+            self.draw_geometry(&mut pass, k - 1, (k - 1) as u32 * align as u32, true);
+        }
+        for s in 0..k {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("world"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.hdr_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: if s == 0 {
+                            wgpu::LoadOp::Clear(wgpu::Color::BLACK)
+                        } else {
+                            wgpu::LoadOp::Load
+                        },
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            let blend = k > 1;
+            let offset = s as u32 * align as u32;
+            pass.set_pipeline(if blend {
+                &self.sky_blend_pipeline
+            } else {
+                &self.sky_pipeline
+            });
+            pass.set_bind_group(0, &self.globals_bind, &[offset]);
+            pass.set_bind_group(1, &self.model_bind, &[0]);
+            pass.set_bind_group(2, &self.material_bind, &[]);
+            pass.draw(0..3, 0..1);
+            pass.set_pipeline(if blend {
+                &self.world_blend_pipeline
+            } else {
+                &self.world_pipeline
+            });
+            self.draw_geometry(&mut pass, s, offset, false);
+        }
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("sensor"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.output_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.sensor_pipeline);
+            pass.set_bind_group(0, &self.sensor_bind, &[]);
+            pass.draw(0..3, 0..1);
+        }
+        let (w, h) = (self.camera.width, self.camera.height);
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.output,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row_bytes),
+                    rows_per_image: Some(h),
+                },
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.gpu.queue.submit([encoder.finish()]);
+
+        let (gray, rgb) = self.read_back()?;
+        let gray = GrayImage::new(w as usize, h as usize, gray)
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let frame = Frame {
+            time_s,
+            gray,
+            rgb,
+            gain: self.gain,
+        };
+        self.adapt_gain(&frame);
+        self.previous = Some((time_s, world_from_camera));
+        Ok(frame)
+    }
+
+    fn globals_stride(&self) -> u64 {
+        let align = self.gpu.limits.min_uniform_buffer_offset_alignment as u64;
+        GLOBALS_STRIDE.div_ceil(align) * align
+    }
+
+    /// Draws the static world and every occluder as they stand in sub-frame `s`.
+    fn draw_geometry(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        s: usize,
+        globals_offset: u32,
+        casters_only: bool,
+    ) {
+        pass.set_bind_group(0, &self.globals_bind, &[globals_offset]);
+        pass.set_bind_group(1, &self.model_bind, &[0]);
+        pass.set_vertex_buffer(0, self.static_vertices.slice(..));
+        let n = if casters_only {
+            self.caster_count
+        } else {
+            self.static_count
+        };
+        pass.draw(0..n, 0..1);
+        for (o, (buffer, count)) in self.occluder_vertices.iter().enumerate() {
+            let slot = 1 + s * self.occluders.len() + o;
+            pass.set_bind_group(
+                1,
+                &self.model_bind,
+                &[(slot as u64 * self.model_stride) as u32],
+            );
+            pass.set_vertex_buffer(0, buffer.slice(..));
+            pass.draw(0..*count, 0..1);
+        }
+    }
+
+    /// Orthographic view from the sun over the ground around the camera, snapped to
+    /// whole shadow texels so shadows do not crawl as the robot moves.
+    fn light_matrix(&self, light: &LightKey, world_from_camera: &Pose3) -> Mat4 {
+        let sun = light.sun_direction();
+        let f = [-sun[0], -sun[1], -sun[2]];
+        let up_hint = if f[2].abs() > 0.99 {
+            [1.0, 0.0, 0.0]
+        } else {
+            [0.0, 0.0, 1.0]
+        };
+        let r = normalize(cross(f, up_hint));
+        let u = cross(r, f);
+        // Centre on the ground ahead of the camera, where shadows are seen.
+        let c = world_from_camera.translation_m;
+        let fwd = [
+            world_from_camera.rotation[0][2],
+            world_from_camera.rotation[1][2],
+            0.0,
+        ];
+        let fl = (fwd[0] * fwd[0] + fwd[1] * fwd[1]).sqrt();
+        let ahead = if fl > 1e-6 {
+            SHADOW_HALF_M * 0.6 / fl
+        } else {
+            0.0
+        };
+        let focus = [c[0] + fwd[0] * ahead, c[1] + fwd[1] * ahead, 0.0];
+        let texel = 2.0 * SHADOW_HALF_M / SHADOW_SIZE as f64;
+        let snap = |v: f64| (v / texel).round() * texel;
+        let (fx, fy) = (snap(dot(r, focus)), snap(dot(u, focus)));
+        let fz = dot(f, focus) - SHADOW_DEPTH_M / 2.0;
+        [
+            [
+                r[0] / SHADOW_HALF_M,
+                r[1] / SHADOW_HALF_M,
+                r[2] / SHADOW_HALF_M,
+                -fx / SHADOW_HALF_M,
+            ],
+            [
+                u[0] / SHADOW_HALF_M,
+                u[1] / SHADOW_HALF_M,
+                u[2] / SHADOW_HALF_M,
+                -fy / SHADOW_HALF_M,
+            ],
+            [
+                f[0] / SHADOW_DEPTH_M,
+                f[1] / SHADOW_DEPTH_M,
+                f[2] / SHADOW_DEPTH_M,
+                -fz / SHADOW_DEPTH_M,
+            ],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    }
+
+    fn globals(
+        &self,
+        light: &LightKey,
+        time_s: f64,
+        world_from_camera: &Pose3,
+        light_vp: &Mat4,
+        weight: f32,
+    ) -> Globals {
+        let [rw, rh] = self.render_size;
+        let tx = rw as f64 / 2.0 / self.render_focal_px;
+        let ty = rh as f64 / 2.0 / self.render_focal_px;
+        let a = FAR_M / (FAR_M - NEAR_M);
+        let b = -FAR_M * NEAR_M / (FAR_M - NEAR_M);
+        // Camera frame (x right, y down, z forward) to clip (x right, y up, z 0..1).
+        let proj: Mat4 = [
+            [1.0 / tx, 0.0, 0.0, 0.0],
+            [0.0, -1.0 / ty, 0.0, 0.0],
+            [0.0, 0.0, a, b],
+            [0.0, 0.0, 1.0, 0.0],
+        ];
+        let view = pose_to_mat(&world_from_camera.inverse());
+        let view_proj = mat_mul(&proj, &view);
+        let sun = light.sun_direction();
+        let col = |j: usize, w: f64| {
+            let r = &world_from_camera.rotation;
+            [r[0][j] as f32, r[1][j] as f32, r[2][j] as f32, w as f32]
+        };
+        let (cloud, cloud_offset) = match &self.lighting.clouds {
+            Some(c) => {
+                // The noise field's mean is ~0.5 with spread ~0.15: map cover to a threshold.
+                let threshold = 0.5 + 0.35 * (0.5 - c.cover);
+                let seed_off = (c.seed % 1000) as f32 * 7.31;
+                (
+                    [
+                        threshold as f32,
+                        (1.0 / c.scale_m) as f32,
+                        c.darkness as f32,
+                        1.0,
+                    ],
+                    [
+                        (c.velocity_mps[0] * time_s) as f32,
+                        (c.velocity_mps[1] * time_s) as f32,
+                        seed_off,
+                        seed_off * 0.5,
+                    ],
+                )
+            }
+            None => ([0.0; 4], [0.0; 4]),
+        };
+        let rgb4 = |c: [f32; 3]| [c[0], c[1], c[2], 1.0];
+        Globals {
+            view_proj: to_gpu(&view_proj),
+            light_view_proj: to_gpu(light_vp),
+            sun: [
+                sun[0] as f32,
+                sun[1] as f32,
+                sun[2] as f32,
+                light.sun_intensity as f32,
+            ],
+            light: [
+                light.ambient_intensity as f32,
+                light.sky_intensity as f32,
+                1.0 / SHADOW_SIZE as f32,
+                weight,
+            ],
+            cloud,
+            cloud_offset,
+            zenith: rgb4(self.sky.zenith_rgb),
+            horizon: rgb4(self.sky.horizon_rgb),
+            cam_right: col(0, tx),
+            cam_down: col(1, ty),
+            cam_fwd: col(2, 0.0),
+        }
+    }
+
+    fn sensor_uniform(&self, seed: [u32; 2]) -> SensorUniform {
+        let c = &self.camera;
+        let (kind, k1, k2) = match c.lens {
+            Lens::Pinhole => (0.0, 0.0, 0.0),
+            Lens::BrownConrady { k1, k2 } => (1.0, k1, k2),
+            Lens::Fisheye => (2.0, 0.0, 0.0),
+        };
+        SensorUniform {
+            size: [
+                c.width as f32,
+                c.height as f32,
+                self.render_size[0] as f32,
+                self.render_size[1] as f32,
+            ],
+            lens: [kind, k1 as f32, k2 as f32, c.focal_px() as f32],
+            render: [
+                self.render_focal_px as f32,
+                c.supersample as f32,
+                1.0,
+                c.vignetting as f32,
+            ],
+            noise: [c.read_noise as f32, c.shot_noise as f32, 0.0, 0.0],
+            seed: [seed[0], seed[1], 0, 0],
+        }
+    }
+
+    fn read_back(&self) -> Result<(Vec<u8>, Vec<u8>), RenderError> {
+        let slice = self.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.gpu
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let mut gray = Vec::with_capacity(w * h);
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
+            for row in data.chunks(self.padded_row_bytes as usize).take(h) {
+                for px in row[..4 * w].chunks_exact(4) {
+                    rgb.extend_from_slice(&px[..3]);
+                    gray.push(luma(px[0], px[1], px[2]));
+                }
+            }
+        }
+        self.readback.unmap();
+        Ok((gray, rgb))
+    }
+
+    /// Auto-gain: moves the gain so the mean gray approaches the target, a fraction
+    /// `1 - exp(-dt/τ)` of the way (in log brightness) per frame.
+    fn adapt_gain(&mut self, frame: &Frame) {
+        let Some(ag) = self.camera.auto_gain else {
+            return;
+        };
+        let Some((t0, _)) = self.previous else { return };
+        let dt = frame.time_s - t0;
+        if dt <= 0.0 {
+            return;
+        }
+        let lin = |gray: f64| crate::camera::srgb_decode(gray.max(0.5) / 255.0);
+        let ratio = (lin(ag.target_gray) / lin(frame.mean_gray())).clamp(1.0 / 64.0, 64.0);
+        let step = 1.0 - (-dt / ag.time_constant_s).exp();
+        self.gain = (self.gain * ratio.powf(step)).clamp(ag.min_gain, ag.max_gain);
+    }
+}
+
+/// Gray from gamma-encoded RGB as a webcam's Y channel is made (Rec. 601 luma, Y′ =
+/// 0.299 R′ + 0.587 G′ + 0.114 B′), rounded.
+pub fn luma(r: u8, g: u8, b: u8) -> u8 {
+    ((299 * r as u32 + 587 * g as u32 + 114 * b as u32 + 500) / 1000) as u8
+}
+
+/// Array-layer count that the GL backend reads as a 2D array: it guesses the view
+/// dimension from the layer count (1 → 2D, 6 or a multiple of 6 → cube), so avoid those.
+fn gl_safe_layers(layers: u32) -> u32 {
+    let mut n = layers.max(2);
+    if n.is_multiple_of(6) {
+        n += 1;
+    }
+    n
+}
+
+/// Halves an RGBA8 image (2×2 box filter).
+fn downsample(src: &[[u8; 4]], side: usize) -> Vec<[u8; 4]> {
+    let half = side / 2;
+    let mut out = Vec::with_capacity(half * half);
+    for y in 0..half {
+        for x in 0..half {
+            let mut acc = [0u32; 4];
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let p = src[(2 * y + dy) * side + 2 * x + dx];
+                for c in 0..4 {
+                    acc[c] += p[c] as u32;
+                }
+            }
+            out.push(acc.map(|v| ((v + 2) / 4) as u8));
+        }
+    }
+    out
+}
