@@ -296,6 +296,36 @@ fn corrupt_sips_are_rejected_without_losing_the_link() {
 }
 
 #[test]
+fn noise_short_and_unknown_packets_are_rejected_without_losing_the_link() {
+    let rig = pty_rig(EmulatorConfig {
+        noise_every_nth_sip: Some(2),
+        ..EmulatorConfig::default()
+    });
+    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    robot
+        .set_velocity(Velocity {
+            forward_mps: 0.1,
+            turn_rate_dps: 0.0,
+        })
+        .unwrap();
+    let (status, ok) = robot.wait_for(Duration::from_secs(3), |s| s.sips >= 12);
+    assert!(ok, "SIPs stopped: {status:?}");
+    // Every second SIP came after a truncated SIP and an unknown packet type.
+    assert!(status.rejected >= 4, "short SIPs rejected: {status:?}");
+    assert!(status.ignored >= 4, "unknown types ignored: {status:?}");
+    assert_eq!(status.link, LinkState::Connected);
+    assert!(
+        status.measured.forward_mps > 0.05,
+        "still driving: {status:?}"
+    );
+    robot.close().unwrap();
+    let (state, _) = rig
+        .emulator
+        .wait_for(Duration::from_secs(2), |s| s.closes >= 1);
+    assert_left_safe(&state);
+}
+
+#[test]
 fn link_loss_stops_the_base_and_fails_later_commands() {
     let rig = tcp_rig(EmulatorConfig::default());
     let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();

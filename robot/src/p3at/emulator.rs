@@ -41,6 +41,9 @@ pub struct EmulatorConfig {
     pub start_pose_mm_rad: (f64, f64, f64),
     /// Corrupt the checksum of every n-th SIP (robustness tests); `None` for never.
     pub corrupt_every_nth_sip: Option<u64>,
+    /// Before every n-th SIP, send line noise, a truncated SIP and a well-formed packet
+    /// of an unknown type (robustness tests); `None` for never.
+    pub noise_every_nth_sip: Option<u64>,
 }
 
 impl Default for EmulatorConfig {
@@ -55,6 +58,7 @@ impl Default for EmulatorConfig {
             battery_dv: 128,
             start_pose_mm_rad: (0.0, 0.0, 0.0),
             corrupt_every_nth_sip: None,
+            noise_every_nth_sip: None,
         }
     }
 }
@@ -557,8 +561,20 @@ impl Robot {
             .config
             .corrupt_every_nth_sip
             .is_some_and(|n| n > 0 && s.sips_sent.is_multiple_of(n));
+        let noise = self
+            .config
+            .noise_every_nth_sip
+            .is_some_and(|n| n > 0 && s.sips_sent.is_multiple_of(n));
         drop(s);
-        let mut bytes = frame(&sip.to_body()).map_err(io::Error::other)?;
+        let body = sip.to_body();
+        let mut bytes = Vec::new();
+        if noise {
+            bytes.extend_from_slice(&[0x00, 0xFA, 0x13, 0xFB, 0xFA]);
+            // A SIP whose count says 6 bytes: too short for the mandatory fields.
+            bytes.extend(frame(&body[..4]).map_err(io::Error::other)?);
+            bytes.extend(frame(&[0x99, 1, 2, 3]).map_err(io::Error::other)?);
+        }
+        bytes.extend(frame(&body).map_err(io::Error::other)?);
         if corrupt {
             let last = bytes.len() - 1;
             bytes[last] ^= 0x5A;
