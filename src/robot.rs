@@ -153,6 +153,42 @@ impl RobotArgs {
     }
 }
 
+/// The options `qualnav teach` gains with `--features robot`: teach on the robot when
+/// `--robot` is given.
+#[derive(ClapArgs, Clone, Debug)]
+pub struct TeachRobotArgs {
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// Also save every frame (PNG) here, so the run can be replayed offline.
+    #[arg(long = "save-frames", value_name = "DIR", requires = "port")]
+    pub save_frames: Option<PathBuf>,
+    /// Teaching forward speed on the robot, m/s (paper indoors 0.1, outdoors 0.75).
+    #[arg(long = "teach-speed", value_name = "M/S", default_value_t = 0.1)]
+    pub speed_mps: f64,
+    /// Teaching turn rate on the robot, °/s (paper indoors 4, outdoors 6).
+    #[arg(long = "teach-turn", value_name = "DEG/S", default_value_t = 4.0)]
+    pub turn_dps: f64,
+}
+
+impl TeachRobotArgs {
+    /// Whether `--robot` was given.
+    pub fn wants_robot(&self) -> bool {
+        self.robot.port.is_some()
+    }
+
+    /// Teaches on the robot with `config`, writing the route to `out`.
+    pub fn teach(&self, out: &Path, config: TeachConfig) -> Result<()> {
+        let speeds = teach_speeds(&self.robot, self.speed_mps, self.turn_dps)?;
+        teach(
+            &self.robot,
+            out,
+            self.save_frames.as_deref(),
+            config,
+            speeds,
+        )
+    }
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same directory, so an
 /// interrupted run never leaves a half-written route.
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -314,19 +350,10 @@ enum RobotCommand {
     /// Teach a route on the robot (same as `qualnav teach --robot ...`).
     Teach {
         #[command(flatten)]
-        robot: RobotArgs,
+        teach: TeachRobotArgs,
         /// Where to write the route.
         #[arg(long)]
         out: PathBuf,
-        /// Also save every frame here (PNG), for replaying offline.
-        #[arg(long = "save-frames", value_name = "DIR")]
-        save_frames: Option<PathBuf>,
-        /// Teaching forward speed, m/s (paper indoors 0.1, outdoors 0.75).
-        #[arg(long = "teach-speed", default_value_t = 0.1)]
-        speed_mps: f64,
-        /// Teaching turn rate, °/s (paper indoors 4, outdoors 6).
-        #[arg(long = "teach-turn", default_value_t = 4.0)]
-        turn_dps: f64,
     },
     /// Replay a route on the robot (same as `qualnav replay --robot ...`).
     Replay {
@@ -366,21 +393,11 @@ pub fn run(args: Args) -> Result<()> {
     match args.command {
         RobotCommand::Check { robot, seconds } => check(&robot, seconds),
         RobotCommand::Emulate { listen } => emulate(&listen),
-        RobotCommand::Teach {
-            robot,
-            out,
-            save_frames,
-            speed_mps,
-            turn_dps,
-        } => {
-            let speeds = teach_speeds(&robot, speed_mps, turn_dps)?;
-            teach(
-                &robot,
-                &out,
-                save_frames.as_deref(),
-                TeachConfig::default(),
-                speeds,
-            )
+        RobotCommand::Teach { teach, out } => {
+            if !teach.wants_robot() {
+                bail!("--robot PORT is required (a serial device or tcp:HOST:PORT)");
+            }
+            teach.teach(&out, TeachConfig::default())
         }
         RobotCommand::Replay {
             robot,
