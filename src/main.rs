@@ -6,8 +6,12 @@
 use clap::{Parser, Subcommand};
 
 // --- subcommand modules (one line each) ---
+mod offline;
+mod replay;
 #[cfg(feature = "robot")]
 mod robot;
+mod route_cmd;
+mod teach;
 mod track;
 
 /// Teach-and-replay qualitative visual navigation (Chen & Birchfield, ICRA 2006).
@@ -25,6 +29,12 @@ enum Command {
     #[cfg(feature = "robot")]
     Robot(robot::Args),
     Track(track::Args),
+    /// Teach a route from a directory of recorded frames (§IV-A).
+    Teach(teach::Args),
+    /// Replay a route on a directory of recorded frames; write decisions as CSV (§IV-B).
+    Replay(replay::Args),
+    /// Inspect route files.
+    Route(route_cmd::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -35,5 +45,8 @@ fn main() -> anyhow::Result<()> {
         #[cfg(feature = "robot")]
         Command::Robot(args) => robot::run(args),
         Command::Track(args) => track::run(args),
+        Command::Teach(args) => teach::run(args),
+        Command::Replay(args) => replay::run(args),
+        Command::Route(args) => route_cmd::run(args),
     }
 }

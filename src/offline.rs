@@ -1,0 +1,144 @@
+//! Shared by the offline navigator commands (`teach`, `replay`, `route`): reading a
+//! directory of recorded frames and writing outputs atomically. `nav` itself does no I/O.
+
+use anyhow::{Context, Result, bail};
+use qualnav::drive::Frame;
+use qualnav::image::GrayImage;
+use std::path::{Path, PathBuf};
+
+/// Image files in `dir` (PNG, JPEG; by extension, case-insensitive), sorted by name.
+/// Other files are skipped; an empty result is an error.
+pub fn list_frames(dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read the frames directory {}", dir.display()))?;
+    let mut files = Vec::new();
+    let mut skipped = 0usize;
+    for entry in entries {
+        let entry = entry.with_context(|| format!("cannot list {}", dir.display()))?;
+        let path = entry.path();
+        let is_image = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "png" | "jpg" | "jpeg"));
+        if is_image && path.is_file() {
+            files.push(path);
+        } else {
+            skipped += 1;
+        }
+    }
+    files.sort();
+    if files.is_empty() {
+        bail!(
+            "no frames in {}: expected PNG or JPEG files (.png, .jpg, .jpeg), found none",
+            dir.display()
+        );
+    }
+    if skipped > 0 {
+        log::info!(
+            "{}: skipped {skipped} entries that are not PNG/JPEG files",
+            dir.display()
+        );
+    }
+    Ok(files)
+}
+
+/// Decodes an image file as 8-bit gray (colour is converted).
+pub fn load_gray(path: &Path) -> Result<GrayImage> {
+    let image = image::open(path)
+        .with_context(|| format!("cannot decode frame {} as PNG/JPEG", path.display()))?
+        .to_luma8();
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    GrayImage::new(w, h, image.into_raw())
+        .with_context(|| format!("frame {} has no pixels", path.display()))
+}
+
+/// The recorded frames of `dir`, timestamped at `fps`, decoded one at a time.
+pub struct FrameDir {
+    files: Vec<PathBuf>,
+    fps: f64,
+    next: usize,
+    size: Option<(usize, usize)>,
+}
+
+impl FrameDir {
+    pub fn open(dir: &Path, fps: f64) -> Result<Self> {
+        if !(fps.is_finite() && fps > 0.0) {
+            bail!("--fps must be a positive number of frames per second, got {fps}");
+        }
+        Ok(Self {
+            files: list_frames(dir)?,
+            fps,
+            next: 0,
+            size: None,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.files.len()
+    }
+
+    /// File of frame `i`.
+    pub fn file(&self, i: usize) -> &Path {
+        &self.files[i]
+    }
+
+    /// The next frame (time = index / fps), or `None` at the end. Every frame must have
+    /// the first one's size.
+    pub fn next_frame(&mut self) -> Result<Option<Frame>> {
+        let Some(path) = self.files.get(self.next) else {
+            return Ok(None);
+        };
+        let image = load_gray(path)?;
+        let size = (image.width(), image.height());
+        match self.size {
+            None => self.size = Some(size),
+            Some(first) if first != size => bail!(
+                "frame {} is {}×{}, but the first frame ({}) is {}×{}: all frames must have one size",
+                path.display(),
+                size.0,
+                size.1,
+                self.files[0].display(),
+                first.0,
+                first.1
+            ),
+            Some(_) => {}
+        }
+        let frame = Frame {
+            time_s: self.next as f64 / self.fps,
+            image,
+        };
+        self.next += 1;
+        Ok(Some(frame))
+    }
+}
+
+/// Writes `bytes` to `path` via a temporary file in the same directory and a rename,
+/// so an interrupted run never leaves a half-written file that looks complete.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let name = path
+        .file_name()
+        .with_context(|| format!("output path {} has no file name", path.display()))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    std::fs::write(&tmp, bytes).with_context(|| {
+        format!(
+            "cannot write {} (temporary for {})",
+            tmp.display(),
+            path.display()
+        )
+    })?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        anyhow::anyhow!(e).context(format!(
+            "cannot move the output into place at {}",
+            path.display()
+        ))
+    })
+}

@@ -1,0 +1,133 @@
+//! `qualnav replay` — the replay phase (§IV-B) on recorded frames: the navigator decides
+//! on every frame of a directory as if it were driving, and the decisions are written as
+//! CSV. Open loop: the frames are fixed, so this shows what the navigator would command.
+
+use anyhow::{Context, Result};
+use clap::Args as ClapArgs;
+use qualnav::control::{Command, ControlConfig};
+use qualnav::replay::{ReplayConfig, ReplayState, Replayer};
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use crate::offline::{FrameDir, write_atomically};
+use crate::route_cmd::load_route;
+
+/// Replay a route on recorded frames and log the decisions (§IV-B).
+#[derive(ClapArgs, Debug)]
+#[command(after_help = "\
+Writes one CSV row per frame, header first:
+  frame,time_s,segment,state,n_left,n_right,command,mse_px2,tracked,file
+  state     driving | occluded_stopped | finished | lost
+  n_left, n_right   the votes N_L, N_R (§II-D)
+  command   straight | left | right | stop
+  mse_px2   mean squared x error against the milestone, px² (empty: no features)
+and prints a summary. Example:
+  qualnav replay --route run1.route --frames run2/ --fps 15 --out decisions.csv")]
+pub struct Args {
+    /// Route file written by `qualnav teach`.
+    #[arg(long, value_name = "ROUTE")]
+    route: PathBuf,
+    /// Directory of the replay run's frames (PNG/JPEG, name order).
+    #[arg(long, value_name = "DIR")]
+    frames: PathBuf,
+    /// Frame rate of the recording, frames per second.
+    #[arg(long, default_value_t = 15.0)]
+    fps: f64,
+    /// Decisions CSV to write.
+    #[arg(long, value_name = "CSV", default_value = "decisions.csv")]
+    out: PathBuf,
+    /// Dead zone around the image centre, pixels.
+    #[arg(long, default_value_t = ControlConfig::default().dead_zone_px)]
+    dead_zone_px: f32,
+    /// Seconds stopped without re-acquiring the features before giving up (lost).
+    #[arg(long, default_value_t = ReplayConfig::default().lost_timeout_s)]
+    lost_timeout_s: f64,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let route = load_route(&args.route)?;
+    let segments = route.segments.len();
+    let config = ReplayConfig {
+        control: ControlConfig {
+            dead_zone_px: args.dead_zone_px,
+            ..ControlConfig::default()
+        },
+        lost_timeout_s: args.lost_timeout_s,
+        ..ReplayConfig::default()
+    };
+    let mut replayer = Replayer::new(route, config).context("cannot replay this route")?;
+    let mut frames = FrameDir::open(&args.frames, args.fps)?;
+    let mut csv =
+        String::from("frame,time_s,segment,state,n_left,n_right,command,mse_px2,tracked,file\n");
+    let (mut straight, mut left, mut right, mut stopped) = (0usize, 0usize, 0usize, 0usize);
+    let mut milestones = Vec::new();
+    let mut last_state = ReplayState::Driving;
+    let mut last_segment = 0;
+    let mut index = 0;
+    while let Some(frame) = frames.next_frame()? {
+        let file = frames.file(index).to_path_buf();
+        let d = replayer
+            .step(&frame)
+            .with_context(|| format!("replay failed at {}", file.display()))?;
+        match d.command {
+            Command::Straight => straight += 1,
+            Command::Left => left += 1,
+            Command::Right => right += 1,
+            Command::Stop => stopped += 1,
+        }
+        if let Some(m) = d.milestone {
+            milestones.push((m.segment, m.minimum_frame));
+        }
+        let mse = d.mse_px2.map(|m| format!("{m:.4}")).unwrap_or_default();
+        let name = file
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        // Quote the file name only if CSV needs it.
+        let name = if name.contains([',', '"', '\n']) {
+            format!("\"{}\"", name.replace('"', "\"\""))
+        } else {
+            name
+        };
+        writeln!(
+            csv,
+            "{},{:.6},{},{},{},{},{},{},{},{}",
+            d.frame_index,
+            d.time_s,
+            d.segment,
+            d.state.as_str(),
+            d.votes.n_left,
+            d.votes.n_right,
+            d.command,
+            mse,
+            d.tracked,
+            name
+        )
+        .expect("writing to a String cannot fail");
+        last_state = d.state;
+        last_segment = d.segment;
+        index += 1;
+    }
+    write_atomically(&args.out, csv.as_bytes())?;
+    let end = match last_state {
+        ReplayState::Finished => "finished: reached the last milestone".to_string(),
+        ReplayState::Lost => format!("LOST in segment {last_segment}"),
+        ReplayState::OccludedStopped => {
+            format!("frames ran out while stopped (occluded) in segment {last_segment}")
+        }
+        ReplayState::Driving => format!("frames ran out while driving in segment {last_segment}"),
+    };
+    println!("replayed {index} frames against {segments} segments: {end}");
+    println!("  commands: straight {straight}, left {left}, right {right}, stop {stopped}");
+    let reached: Vec<String> = milestones.iter().map(|(s, f)| format!("{s}@{f}")).collect();
+    println!(
+        "  milestones reached (segment@frame): {}",
+        if reached.is_empty() {
+            "none".into()
+        } else {
+            reached.join(" ")
+        }
+    );
+    println!("  decisions written to {}", args.out.display());
+    Ok(())
+}

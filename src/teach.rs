@@ -1,0 +1,68 @@
+//! `qualnav teach` — the teaching phase (§IV-A) on recorded frames: a directory of images
+//! in name order, timestamped at a constant frame rate, becomes a route file.
+
+use anyhow::{Context, Result};
+use clap::Args as ClapArgs;
+use qualnav::teach::{TeachConfig, Teacher};
+use std::path::PathBuf;
+
+use crate::offline::{FrameDir, write_atomically};
+
+/// Teach a route from recorded frames (§IV-A).
+#[derive(ClapArgs, Debug)]
+#[command(after_help = "\
+DIR holds the frames of the taught run as PNG or JPEG files, taken in name order (name
+them frame_0000.png, frame_0001.png, ...); frame i is at time i/FPS. The route stores,
+per 0.8 s segment, the features that survived it (25×25 patch, first and milestone
+coordinates). Example:
+  qualnav teach --frames run1/ --fps 15 --out run1.route")]
+pub struct Args {
+    /// Directory of the taught run's frames (PNG/JPEG, name order).
+    #[arg(long, value_name = "DIR")]
+    frames: PathBuf,
+    /// Frame rate of the recording, frames per second.
+    #[arg(long, default_value_t = 15.0)]
+    fps: f64,
+    /// Route file to write.
+    #[arg(long, value_name = "ROUTE")]
+    out: PathBuf,
+    /// Segment length, seconds of travel time.
+    #[arg(long, default_value_t = TeachConfig::default().segment_duration_s)]
+    segment_s: f64,
+    /// Most features selected per segment.
+    #[arg(long, default_value_t = TeachConfig::default().max_features)]
+    max_features: usize,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let config = TeachConfig {
+        segment_duration_s: args.segment_s,
+        max_features: args.max_features,
+        ..TeachConfig::default()
+    };
+    let mut teacher = Teacher::new(config).context("invalid teaching options")?;
+    let mut frames = FrameDir::open(&args.frames, args.fps)?;
+    let mut index = 0;
+    while let Some(frame) = frames.next_frame()? {
+        let step = teacher
+            .step(&frame)
+            .with_context(|| format!("teaching failed at {}", frames.file(index).display()))?;
+        if let Some((segment, stored)) = step.closed {
+            log::debug!("segment {segment}: {stored} features stored");
+        }
+        index += 1;
+    }
+    let route = teacher
+        .finish()
+        .with_context(|| format!("cannot make a route from {}", args.frames.display()))?;
+    let bytes = route.to_bytes().context("cannot encode the route")?;
+    write_atomically(&args.out, &bytes)?;
+    println!(
+        "taught {} segments ({} features) from {} frames; route written to {}",
+        route.segments.len(),
+        route.feature_count(),
+        frames.len(),
+        args.out.display()
+    );
+    Ok(())
+}
