@@ -363,7 +363,11 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
     // Flat ground last: it receives shadows but casts none onto anything above it, so
     // the sun's pass draws only the vertices before it.
     let casters = statics.len();
-    for plane in &scene.planes {
+    // Highest planes first: a ground plane laid over a larger one below it (asphalt on
+    // grass) then hides the lower one by the early depth test instead of overdrawing.
+    let mut planes: Vec<_> = scene.planes.iter().collect();
+    planes.sort_by(|a, b| b.z_m.total_cmp(&a.z_m));
+    for plane in planes {
         let (layer, tint, tile) = painter(&mut layers, &plane.material)?;
         let mut p = Painter {
             out: &mut statics,

@@ -493,7 +493,7 @@ impl Renderer {
                     buffers: &[],
                 },
                 primitive: wgpu::PrimitiveState::default(),
-                // Drawn first at the far plane; geometry overwrites it.
+                // Drawn after the geometry at the far plane, where nothing else is.
                 depth_stencil: Some(depth_state(false, wgpu::CompareFunction::LessEqual)),
                 multisample: Default::default(),
                 fragment: Some(wgpu::FragmentState {
@@ -1029,6 +1029,15 @@ impl Renderer {
             });
             let blend = k > 1;
             let offset = s as u32 * align as u32;
+            pass.set_bind_group(2, &self.material_bind, &[]);
+            pass.set_pipeline(if blend {
+                &self.world_blend_pipeline
+            } else {
+                &self.world_pipeline
+            });
+            self.draw_geometry(&mut pass, s, offset, false);
+            // The sky last, at the far plane: the depth test leaves it only the pixels
+            // no geometry covered, so it is shaded once per sky pixel.
             pass.set_pipeline(if blend {
                 &self.sky_blend_pipeline
             } else {
@@ -1036,14 +1045,7 @@ impl Renderer {
             });
             pass.set_bind_group(0, &self.globals_bind, &[offset]);
             pass.set_bind_group(1, &self.model_bind, &[0]);
-            pass.set_bind_group(2, &self.material_bind, &[]);
             pass.draw(0..3, 0..1);
-            pass.set_pipeline(if blend {
-                &self.world_blend_pipeline
-            } else {
-                &self.world_pipeline
-            });
-            self.draw_geometry(&mut pass, s, offset, false);
         }
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
