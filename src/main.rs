@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 // --- subcommand modules (one line each) ---
 mod offline;
+mod render;
 mod replay;
 #[cfg(feature = "robot")]
 mod robot;
@@ -28,6 +29,8 @@ enum Command {
     /// The real Pioneer 3-AT: check, emulate, teach, replay (built with --features robot).
     #[cfg(feature = "robot")]
     Robot(robot::Args),
+    /// Render one camera frame of a world (or time frames with --bench).
+    Render(render::Args),
     Track(track::Args),
     /// Teach a route from a directory of recorded frames (§IV-A).
     Teach(teach::Args),
@@ -44,6 +47,7 @@ fn main() -> anyhow::Result<()> {
         // --- dispatch (one arm each) ---
         #[cfg(feature = "robot")]
         Command::Robot(args) => robot::run(args),
+        Command::Render(args) => render::run(args),
         Command::Track(args) => track::run(args),
         Command::Teach(args) => teach::run(args),
         Command::Replay(args) => replay::run(args),

@@ -1,0 +1,158 @@
+//! `qualnav render`: one frame of a world through a camera model, for looking at worlds
+//! and debugging them; `--bench N` times the full frame.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use qualnav_scenes::Scene;
+use qualnav_sim::camera::{CameraModel, PRESETS, Pose3};
+use qualnav_sim::render::Renderer;
+
+/// Render one camera frame of a scene to a PNG.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// World file (scenes/*.toml).
+    scene: PathBuf,
+    /// Robot pose on the ground: X,Y in metres and yaw in degrees (CCW from +x).
+    #[arg(long, allow_hyphen_values = true)]
+    pose: String,
+    /// Camera preset: webcam, machine-vision or ideal.
+    #[arg(long, default_value = "webcam")]
+    camera: String,
+    /// Simulated time, seconds (lighting schedule, occluders).
+    #[arg(long, default_value_t = 0.0)]
+    time: f64,
+    /// Image size WIDTHxHEIGHT.
+    #[arg(long, default_value = "320x240")]
+    size: String,
+    /// Samples per pixel along each axis before the lens remap (1..=4; preset's if absent).
+    #[arg(long)]
+    supersample: Option<u32>,
+    /// Write the gray image (what the navigator sees) instead of RGB.
+    #[arg(long)]
+    gray: bool,
+    /// Output PNG.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Render N frames (advancing time by 1/30 s) and print frames per second.
+    #[arg(long)]
+    bench: Option<u32>,
+}
+
+fn parse_pose(s: &str) -> anyhow::Result<[f64; 3]> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        bail!("--pose must be X,Y,YAW_DEG (three comma-separated numbers), got `{s}`");
+    }
+    let mut v = [0.0; 3];
+    for (slot, p) in v.iter_mut().zip(&parts) {
+        *slot = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .with_context(|| format!("--pose: `{p}` is not a number (in `{s}`)"))?;
+    }
+    Ok(v)
+}
+
+fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .with_context(|| format!("--size must be WIDTHxHEIGHT, got `{s}`"))?;
+    let p = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|&v| (1..=4096).contains(&v))
+            .with_context(|| format!("--size: `{t}` is not a size in 1..=4096 (in `{s}`)"))
+    };
+    Ok((p(w)?, p(h)?))
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let [x, y, yaw] = parse_pose(&args.pose)?;
+    let (width, height) = parse_size(&args.size)?;
+    let mut camera = CameraModel::preset(&args.camera).with_context(|| {
+        format!(
+            "unknown camera preset `{}` (one of {})",
+            args.camera,
+            PRESETS.join(", ")
+        )
+    })?;
+    camera.width = width;
+    camera.height = height;
+    if let Some(ss) = args.supersample {
+        camera.supersample = ss;
+    }
+    if args.out.is_none() && args.bench.is_none() {
+        bail!("give --out FRAME.png, --bench N, or both");
+    }
+    let scene = Scene::load(&args.scene)?;
+    let mut renderer = Renderer::new(&scene, &camera)
+        .with_context(|| format!("cannot set up rendering of {}", args.scene.display()))?;
+    let pose = Pose3::from_ground(x, y, yaw);
+
+    if let Some(n) = args.bench {
+        if n == 0 {
+            bail!("--bench needs at least 1 frame");
+        }
+        // One frame outside the timing: shader compilation and first uploads.
+        renderer.render(&pose, args.time)?;
+        let start = Instant::now();
+        for i in 0..n {
+            renderer.render(&pose, args.time + (i + 1) as f64 / 30.0)?;
+        }
+        let secs = start.elapsed().as_secs_f64();
+        println!(
+            "{n} frames {width}x{height} in {secs:.3} s: {:.1} frames/s ({:.2} ms/frame); \
+             adapter {}; {} triangles, {} textured objects, render target {:?}",
+            n as f64 / secs,
+            1000.0 * secs / n as f64,
+            renderer.gpu().describe(),
+            renderer.triangles,
+            renderer.textured_objects,
+            renderer.render_size(),
+        );
+    }
+    if let Some(out) = &args.out {
+        let frame = renderer.render(&pose, args.time)?;
+        let dir = out.parent().filter(|p| !p.as_os_str().is_empty());
+        let tmp = tempfile_in(dir.unwrap_or(std::path::Path::new(".")), out)?;
+        let result = if args.gray {
+            image::GrayImage::from_raw(width, height, frame.gray.pixels().to_vec())
+                .context("gray frame has the wrong size")?
+                .save_with_format(&tmp, image::ImageFormat::Png)
+        } else {
+            image::RgbImage::from_raw(width, height, frame.rgb.clone())
+                .context("rgb frame has the wrong size")?
+                .save_with_format(&tmp, image::ImageFormat::Png)
+        };
+        if let Err(e) = result {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e).with_context(|| format!("cannot write {}", out.display()));
+        }
+        std::fs::rename(&tmp, out).with_context(|| format!("cannot write {}", out.display()))?;
+        log::info!(
+            "wrote {} (mean gray {:.1})",
+            out.display(),
+            frame.mean_gray()
+        );
+    }
+    Ok(())
+}
+
+/// A temporary name beside `out`, so the final rename is atomic.
+fn tempfile_in(dir: &std::path::Path, out: &std::path::Path) -> anyhow::Result<PathBuf> {
+    let name = out
+        .file_name()
+        .with_context(|| format!("--out {} has no file name", out.display()))?;
+    if !dir.is_dir() {
+        bail!("--out: directory {} does not exist", dir.display());
+    }
+    Ok(dir.join(format!(
+        ".{}.{}.tmp",
+        name.to_string_lossy(),
+        std::process::id()
+    )))
+}
