@@ -323,3 +323,19 @@ impl Clock for SimClock {
         self.sim.borrow().time_s()
     }
 }
+
+/// The wgpu renderer as the camera's frame source: the chassis pose becomes the
+/// renderer's robot pose; the mount, lens and sensor are the renderer's camera model.
+impl FrameSource for crate::render::Renderer {
+    fn render(
+        &mut self,
+        world_from_robot: &RigidPose,
+        time_s: f64,
+    ) -> Result<GrayImage, BodyError> {
+        let [x, y, z, w] = world_from_robot.rotation_xyzw;
+        let pose =
+            crate::camera::Pose3::from_quaternion([w, x, y, z], world_from_robot.translation_m);
+        let frame = crate::render::Renderer::render(self, &pose, time_s)?;
+        Ok(frame.gray)
+    }
+}
