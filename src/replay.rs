@@ -29,7 +29,12 @@ pub struct Args {
     route: PathBuf,
     /// Directory of the replay run's frames (PNG/JPEG, name order).
     #[arg(long, value_name = "DIR")]
-    frames: PathBuf,
+    #[cfg_attr(not(feature = "robot"), arg(required = true))]
+    #[cfg_attr(
+        feature = "robot",
+        arg(required_unless_present = "port", conflicts_with = "port")
+    )]
+    frames: Option<PathBuf>,
     /// Frame rate of the recording, frames per second.
     #[arg(long, default_value_t = 15.0)]
     fps: f64,
@@ -42,6 +47,11 @@ pub struct Args {
     /// Seconds stopped without re-acquiring the features before giving up (lost).
     #[arg(long, default_value_t = ReplayConfig::default().lost_timeout_s)]
     lost_timeout_s: f64,
+    /// Replay on the real robot instead (`--robot PORT --camera DEV|DIR`); prints each
+    /// decision instead of writing the CSV.
+    #[cfg(feature = "robot")]
+    #[command(flatten)]
+    robot: crate::robot::RobotArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -55,8 +65,13 @@ pub fn run(args: Args) -> Result<()> {
         lost_timeout_s: args.lost_timeout_s,
         ..ReplayConfig::default()
     };
+    #[cfg(feature = "robot")]
+    if args.robot.port.is_some() {
+        return crate::robot::replay(&args.robot, route, config);
+    }
+    let frames_dir = args.frames.as_deref().context("--frames DIR is required")?;
     let mut replayer = Replayer::new(route, config).context("cannot replay this route")?;
-    let mut frames = FrameDir::open(&args.frames, args.fps)?;
+    let mut frames = FrameDir::open(frames_dir, args.fps)?;
     let mut csv =
         String::from("frame,time_s,segment,state,n_left,n_right,command,mse_px2,tracked,file\n");
     let (mut straight, mut left, mut right, mut stopped) = (0usize, 0usize, 0usize, 0usize);

@@ -19,7 +19,12 @@ coordinates). Example:
 pub struct Args {
     /// Directory of the taught run's frames (PNG/JPEG, name order).
     #[arg(long, value_name = "DIR")]
-    frames: PathBuf,
+    #[cfg_attr(not(feature = "robot"), arg(required = true))]
+    #[cfg_attr(
+        feature = "robot",
+        arg(required_unless_present = "port", conflicts_with = "port")
+    )]
+    frames: Option<PathBuf>,
     /// Frame rate of the recording, frames per second.
     #[arg(long, default_value_t = 15.0)]
     fps: f64,
@@ -32,6 +37,10 @@ pub struct Args {
     /// Most features selected per segment.
     #[arg(long, default_value_t = TeachConfig::default().max_features)]
     max_features: usize,
+    /// Teach on the real robot instead (`--robot PORT --camera DEV|DIR`).
+    #[cfg(feature = "robot")]
+    #[command(flatten)]
+    robot: crate::robot::TeachRobotArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -40,8 +49,13 @@ pub fn run(args: Args) -> Result<()> {
         max_features: args.max_features,
         ..TeachConfig::default()
     };
+    #[cfg(feature = "robot")]
+    if args.robot.wants_robot() {
+        return args.robot.teach(&args.out, config);
+    }
+    let frames_dir = args.frames.as_deref().context("--frames DIR is required")?;
     let mut teacher = Teacher::new(config).context("invalid teaching options")?;
-    let mut frames = FrameDir::open(&args.frames, args.fps)?;
+    let mut frames = FrameDir::open(frames_dir, args.fps)?;
     let mut index = 0;
     while let Some(frame) = frames.next_frame()? {
         let step = teacher
@@ -54,7 +68,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let route = teacher
         .finish()
-        .with_context(|| format!("cannot make a route from {}", args.frames.display()))?;
+        .with_context(|| format!("cannot make a route from {}", frames_dir.display()))?;
     let bytes = route.to_bytes().context("cannot encode the route")?;
     write_atomically(&args.out, &bytes)?;
     println!(

@@ -189,6 +189,53 @@ fn replay_follows_a_route_on_the_emulated_robot() {
 }
 
 #[test]
+fn qualnav_replay_with_robot_drives_the_emulated_robot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let images = frames(44);
+    let frames_dir = tmp.path().join("frames");
+    write_pngs(&frames_dir, &images[..36]);
+    // Teach offline with `qualnav teach --frames`, replay on the robot with
+    // `qualnav replay --robot`: the same commands, two bodies.
+    let route_path = tmp.path().join("r.route");
+    let out = Command::new(BIN)
+        .args(["teach", "--frames"])
+        .arg(&frames_dir)
+        .args(["--fps", "15", "--out"])
+        .arg(&route_path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let replay_dir = tmp.path().join("replay");
+    write_pngs(&replay_dir, &images);
+    let emu = start_emulator();
+    let out = Command::new(BIN)
+        .args(["replay", "--robot", &emu.port, "--camera"])
+        .arg(&replay_dir)
+        .arg("--route")
+        .arg(&route_path)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("replay ended: Finished"), "{stderr}");
+    assert!(stderr.contains("motors disabled"), "{stderr}");
+    // --frames and --robot are two different bodies: not both.
+    let out = Command::new(BIN)
+        .args(["replay", "--robot", &emu.port, "--frames"])
+        .arg(&replay_dir)
+        .arg("--route")
+        .arg(&route_path)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with"));
+}
+
+#[test]
 fn bad_robot_arguments_fail_clearly() {
     let tmp = tempfile::tempdir().unwrap();
     let run = |args: &[&str]| {
@@ -234,6 +281,19 @@ fn bad_robot_arguments_fail_clearly() {
     ]);
     assert!(!ok && err.contains("interactive terminal"), "{err}");
     assert!(!out.exists(), "nothing half-written");
+    let (ok, err) = run(&[
+        "teach",
+        "--robot",
+        "tcp:127.0.0.1:1",
+        "--camera",
+        tmp.path().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("interactive terminal"), "{err}");
+    assert!(!out.exists(), "nothing half-written");
+    let (ok, err) = run(&["teach", "--out", out.to_str().unwrap()]);
+    assert!(!ok && err.contains("--frames"), "{err}");
     let (ok, err) = run(&[
         "robot",
         "check",
