@@ -6,6 +6,7 @@
 use clap::{Parser, Subcommand};
 
 // --- subcommand modules (one line each) ---
+mod batch;
 mod offline;
 mod render;
 mod replay;
@@ -26,6 +27,10 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     // --- subcommands (one variant each) ---
+    /// Run the paper's trials in simulation; write results/ (summary, metrics, plots).
+    Batch(batch::Args),
+    /// Run one trial file in simulation (teach, then replay) and write its results.
+    Run(batch::RunArgs),
     /// The real Pioneer 3-AT: check, emulate, teach, replay (built with --features robot).
     #[cfg(feature = "robot")]
     Robot(robot::Args),
@@ -45,6 +50,8 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         // --- dispatch (one arm each) ---
+        Command::Batch(args) => batch::run(args),
+        Command::Run(args) => batch::run_single(args),
         #[cfg(feature = "robot")]
         Command::Robot(args) => robot::run(args),
         Command::Render(args) => render::run(args),

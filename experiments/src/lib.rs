@@ -1,0 +1,40 @@
+//! qualnav experiments: the paper's trials (Chen & Birchfield 2006, §V) as files,
+//! run teach→replay in the simulator, measured against ground truth, and reported
+//! side by side with the paper's numbers (DESIGN.md "Scenes and trials", "Outputs").
+//!
+//! - [`spec`]: trial files (`experiments/*.toml`).
+//! - [`runner`]: one trial through the nav drive loops and the simulator seam.
+//! - [`metrics`]: error against the taught path vs distance travelled.
+//! - [`report`]: per-trial files, plots and the summary table, written atomically.
+//! - [`plot`]: small PNG line plots.
+//!
+//! No rerun recording yet.
+
+pub mod metrics;
+pub mod plot;
+pub mod report;
+pub mod runner;
+pub mod spec;
+
+use std::path::{Path, PathBuf};
+
+pub use runner::{Outcome, Progress, RunError, TrialResult, run_trial};
+pub use spec::{SpecError, TrialSpec};
+
+/// Length a `--quick` run cuts every trial to, metres.
+pub const QUICK_LENGTH_M: f64 = 3.0;
+
+/// The trial files in `dir` (`*.toml` except the crate's own `Cargo.toml`), sorted by
+/// name.
+pub fn discover(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().is_some_and(|e| e == "toml")
+                && p.file_name().is_some_and(|n| n != "Cargo.toml")
+                && p.is_file()
+        })
+        .collect();
+    files.sort();
+    Ok(files)
+}

@@ -1,0 +1,441 @@
+//! One trial, teach then replay, in the simulator (paper §IV–V): a simulated person
+//! drives the trial's waypoints while the navigator's `Teacher` watches the rendered
+//! camera through `teach_loop`; then a fresh world puts the robot back at the start
+//! (plus the trial's perturbation) and the navigator's `Replayer` drives the simulated
+//! base through `replay_loop` from the images alone. Metrics come from the simulator's
+//! ground truth.
+//!
+//! Wall time is measured for the report only; it never enters the simulation.
+
+use std::cell::Cell;
+use std::ops::ControlFlow;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use qualnav::drive::{BodyError, Camera, Frame, ReplayEnd, replay_loop, teach_loop};
+use qualnav::image::GrayImage;
+use qualnav::replay::{ReplayState, Replayer};
+use qualnav::teach::Teacher;
+use qualnav_scenes::Scene;
+use qualnav_sim::base::{BaseConfig, OdometryConfig};
+use qualnav_sim::physics::{GroundTruth, P3atConfig, PhysicsConfig, RigidPose, World};
+use qualnav_sim::render::Renderer;
+use qualnav_sim::seam::{self, FrameSource, SeamConfig, Simulation};
+use qualnav_sim::teacher::{SimTeacher, TeacherConfig};
+use serde::Serialize;
+
+use crate::metrics::{ErrorSample, PathMetrics, PoseSample, path_metrics, thin};
+use crate::spec::TrialSpec;
+
+/// Why a trial could not be run at all (as opposed to a replay that got lost).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("scene {0}")]
+    Scene(#[from] qualnav_scenes::SceneError),
+    #[error("physics world: {0}")]
+    Physics(String),
+    #[error("simulation: {0}")]
+    Seam(String),
+    #[error("renderer: {0}")]
+    Render(String),
+    #[error("teaching: {0}")]
+    Teach(String),
+    #[error("replay: {0}")]
+    Replay(String),
+}
+
+/// How a replay ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Outcome {
+    /// Reached the last milestone.
+    Finished,
+    /// The navigator gave up (features lost and not re-acquired).
+    Lost,
+    /// The trial's simulated-time limit ran out first.
+    TimedOut,
+}
+
+impl Outcome {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Outcome::Finished => "finished",
+            Outcome::Lost => "lost",
+            Outcome::TimedOut => "timed out",
+        }
+    }
+}
+
+/// What the runner reports while it works (the CLI prints it on stderr).
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    /// `"teach"` or `"replay"`.
+    pub phase: &'static str,
+    pub frame: u64,
+    /// Current segment (teach: segments cut so far).
+    pub segment: usize,
+    /// Segments in the route (replay only).
+    pub segments: usize,
+    pub sim_time_s: f64,
+    pub sim_time_limit_s: f64,
+}
+
+/// Wall time spent, seconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct WallTime {
+    pub total_s: f64,
+    /// Rigid-body simulation (the camera's wait for its exposure time).
+    pub physics_s: f64,
+    pub rendering_s: f64,
+    /// The navigator (everything in the loops outside the camera).
+    pub navigation_s: f64,
+}
+
+/// Teaching summary.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TeachSummary {
+    pub frames: u64,
+    pub segments: usize,
+    pub sim_time_s: f64,
+    /// Features kept per segment, mean.
+    pub mean_features: f64,
+}
+
+/// Replay summary.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ReplaySummary {
+    pub outcome: Outcome,
+    pub frames: u64,
+    /// Milestones reached.
+    pub segments_reached: usize,
+    pub segments: usize,
+    /// Times the navigator stopped because most features vanished (§III-B).
+    pub stops: usize,
+    pub sim_time_s: f64,
+    pub sim_time_limit_s: f64,
+}
+
+/// One replay frame as the navigator saw it (for plots and the decisions CSV).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DecisionRow {
+    pub frame: u64,
+    pub time_s: f64,
+    pub segment: usize,
+    pub state: &'static str,
+    pub command: &'static str,
+    pub n_left: usize,
+    pub n_right: usize,
+    pub tracked: usize,
+    pub stored: usize,
+    pub mse_px2: Option<f32>,
+}
+
+/// Everything one trial produced.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrialResult {
+    pub name: String,
+    pub description: String,
+    pub scene: String,
+    pub camera: String,
+    pub adapter: String,
+    /// The trial was cut to its first metres (`--quick`).
+    pub quick: bool,
+    pub path_length_m: f64,
+    pub teach: TeachSummary,
+    pub replay: ReplaySummary,
+    pub metrics: PathMetrics,
+    pub wall: WallTime,
+    pub paper: crate::spec::PaperResult,
+    #[serde(skip)]
+    pub taught: Vec<PoseSample>,
+    #[serde(skip)]
+    pub replayed: Vec<PoseSample>,
+    #[serde(skip)]
+    pub errors: Vec<ErrorSample>,
+    #[serde(skip)]
+    pub decisions: Vec<DecisionRow>,
+}
+
+/// Wall time of the renderer.
+struct TimedRenderer(Renderer, Rc<Cell<Duration>>);
+
+impl FrameSource for TimedRenderer {
+    fn render(
+        &mut self,
+        world_from_robot: &RigidPose,
+        time_s: f64,
+    ) -> Result<GrayImage, BodyError> {
+        let t = Instant::now();
+        let image = FrameSource::render(&mut self.0, world_from_robot, time_s);
+        self.1.set(self.1.get() + t.elapsed());
+        image
+    }
+}
+
+/// Wall time of the camera (physics up to the exposure + rendering).
+struct TimedCamera<C>(C, Rc<Cell<Duration>>);
+
+impl<C: Camera> Camera for TimedCamera<C> {
+    fn next_frame(&mut self) -> Result<Option<Frame>, BodyError> {
+        let t = Instant::now();
+        let frame = self.0.next_frame();
+        self.1.set(self.1.get() + t.elapsed());
+        frame
+    }
+}
+
+fn sample(truth: &GroundTruth) -> PoseSample {
+    let t = truth.world_from_robot.translation_m;
+    PoseSample {
+        time_s: truth.time_s,
+        x_m: t[0],
+        y_m: t[1],
+        z_m: t[2],
+        yaw_deg: truth.world_from_robot.yaw_rad().to_degrees(),
+    }
+}
+
+/// Trajectories are kept at this spacing (the physics records 240 samples a second).
+const SAMPLE_SPACING_M: f64 = 0.01;
+
+fn simulation(
+    scene: &Scene,
+    start: [f64; 2],
+    yaw_deg: f64,
+    base: &BaseConfig,
+    camera_rate_hz: f64,
+    max_duration_s: f64,
+) -> Result<Simulation, RunError> {
+    let world = World::from_scene(
+        scene,
+        &P3atConfig::default(),
+        start,
+        yaw_deg,
+        &PhysicsConfig::default(),
+    )
+    .map_err(|e| RunError::Physics(e.to_string()))?;
+    Simulation::new(
+        world,
+        base.clone(),
+        OdometryConfig::default(),
+        SeamConfig {
+            camera_rate_hz,
+            max_duration_s,
+            record_every_step: true,
+        },
+    )
+    .map_err(|e| RunError::Seam(e.to_string()))
+}
+
+/// Runs one trial. `progress` is called on every frame.
+pub fn run_trial(
+    spec: &TrialSpec,
+    quick: bool,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<TrialResult, RunError> {
+    let started = Instant::now();
+    let scene = Scene::load(spec.scene_path())?;
+    let camera_model = spec.camera_model();
+    let base_config = spec.base.clone();
+    let wp = &spec.teach.waypoints_m;
+    let start = wp[0];
+    let start_yaw_deg = (wp[1][1] - wp[0][1])
+        .atan2(wp[1][0] - wp[0][0])
+        .to_degrees();
+    let render_time = Rc::new(Cell::new(Duration::ZERO));
+    let camera_time = Rc::new(Cell::new(Duration::ZERO));
+    let mut loops = Duration::ZERO;
+
+    // --- Teach ---
+    // The person needs the path's length at the teaching speed, plus turns in place and
+    // slack; running out of this is an error of the trial, not of the navigator.
+    let teach_limit_s = 2.0 * spec.path_length_m() / spec.teach.forward_mps
+        + 360.0 * (wp.len() as f64) / spec.teach.turn_rate_dps
+        + 30.0;
+    let mut sim = simulation(
+        &scene,
+        start,
+        start_yaw_deg,
+        &base_config,
+        spec.camera.rate_hz,
+        teach_limit_s,
+    )?;
+    let teacher = SimTeacher::new(
+        wp.clone(),
+        TeacherConfig {
+            forward_mps: spec.teach.forward_mps,
+            turn_rate_dps: spec.teach.turn_rate_dps,
+            ..TeacherConfig::default()
+        },
+        &base_config,
+    )
+    .map_err(RunError::Teach)?;
+    sim.set_teacher(teacher);
+    let renderer =
+        Renderer::new(&scene, &camera_model).map_err(|e| RunError::Render(e.to_string()))?;
+    let adapter = qualnav_sim::render::Gpu::shared()
+        .map(|g| g.describe())
+        .unwrap_or_else(|e| e.to_string());
+    let (shared, camera, _base, _clock) =
+        seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));
+    let mut camera = TimedCamera(camera, camera_time.clone());
+    let mut teach_frames = 0u64;
+    let t = Instant::now();
+    let route = teach_loop(
+        &mut camera,
+        Teacher::new(spec.nav.teach.clone()).map_err(|e| RunError::Teach(e.to_string()))?,
+        |frame, step| {
+            teach_frames += 1;
+            progress(&Progress {
+                phase: "teach",
+                frame: teach_frames,
+                segment: step.segment,
+                segments: 0,
+                sim_time_s: frame.time_s,
+                sim_time_limit_s: teach_limit_s,
+            });
+            ControlFlow::Continue(())
+        },
+    )
+    .map_err(|e| RunError::Teach(e.to_string()))?;
+    loops += t.elapsed();
+    let (teach_time_s, taught) = {
+        let sim = shared.borrow();
+        if !sim.teacher_done() {
+            return Err(RunError::Teach(format!(
+                "the simulated teacher did not finish the path within {teach_limit_s:.0} s of simulated time (is the path blocked?)"
+            )));
+        }
+        let samples: Vec<PoseSample> = sim.truth().iter().map(sample).collect();
+        (sim.time_s(), thin(&samples, SAMPLE_SPACING_M))
+    };
+    drop(shared);
+    log::debug!(
+        "{}: taught {} segments from {teach_frames} frames in {teach_time_s:.1} s simulated",
+        spec.name,
+        route.segments.len()
+    );
+    let teach_summary = TeachSummary {
+        frames: teach_frames,
+        segments: route.segments.len(),
+        sim_time_s: teach_time_s,
+        mean_features: if route.segments.is_empty() {
+            0.0
+        } else {
+            route
+                .segments
+                .iter()
+                .map(|s| s.features.len())
+                .sum::<usize>() as f64
+                / route.segments.len() as f64
+        },
+    };
+
+    // --- Replay --- from the start, moved sideways and turned by the perturbation.
+    let o = spec.replay.start_offset;
+    let yaw = start_yaw_deg.to_radians();
+    let replay_start = [
+        start[0] - o.lateral_m * yaw.sin(),
+        start[1] + o.lateral_m * yaw.cos(),
+    ];
+    let limit_s = spec.replay_time_limit_s();
+    let sim = simulation(
+        &scene,
+        replay_start,
+        start_yaw_deg + o.yaw_deg,
+        &base_config,
+        spec.camera.rate_hz,
+        limit_s,
+    )?;
+    let renderer =
+        Renderer::new(&scene, &camera_model).map_err(|e| RunError::Render(e.to_string()))?;
+    let (shared, camera, mut base, _clock) =
+        seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));
+    let mut camera = TimedCamera(camera, camera_time.clone());
+    let mut replayer =
+        Replayer::new(route, spec.replay_config()).map_err(|e| RunError::Replay(e.to_string()))?;
+    let segments = replayer.route().segments.len();
+    let mut decisions = Vec::new();
+    let mut stops = 0usize;
+    let mut last_state = ReplayState::Driving;
+    let t = Instant::now();
+    let outcome = replay_loop(&mut camera, &mut base, &mut replayer, |frame, d| {
+        if d.state == ReplayState::OccludedStopped && last_state != ReplayState::OccludedStopped {
+            stops += 1;
+        }
+        last_state = d.state;
+        decisions.push(DecisionRow {
+            frame: d.frame_index,
+            time_s: frame.time_s,
+            segment: d.segment,
+            state: d.state.as_str(),
+            command: d.command.as_str(),
+            n_left: d.votes.n_left,
+            n_right: d.votes.n_right,
+            tracked: d.tracked,
+            stored: d.stored,
+            mse_px2: d.mse_px2,
+        });
+        progress(&Progress {
+            phase: "replay",
+            frame: d.frame_index + 1,
+            segment: d.segment,
+            segments,
+            sim_time_s: frame.time_s,
+            sim_time_limit_s: limit_s,
+        });
+        ControlFlow::Continue(())
+    })
+    .map_err(|e| RunError::Replay(e.to_string()))?;
+    loops += t.elapsed();
+    // Let the robot come to rest after the stop command (latency, deceleration) so the
+    // final error is where it stands, as in the paper.
+    shared.borrow_mut().run_for(base_config.latency_s + 1.0);
+    let (replay_time_s, replayed) = {
+        let sim = shared.borrow();
+        let samples: Vec<PoseSample> = sim.truth().iter().map(sample).collect();
+        (sim.time_s(), thin(&samples, SAMPLE_SPACING_M))
+    };
+    let outcome_kind = match outcome.end {
+        ReplayEnd::Finished => Outcome::Finished,
+        ReplayEnd::Lost => Outcome::Lost,
+        // The camera's stream ends at the trial's time limit; nothing aborts.
+        ReplayEnd::StreamEnded | ReplayEnd::Aborted => Outcome::TimedOut,
+    };
+    let (metrics, errors) = path_metrics(&taught, &replayed);
+    let total = loops.as_secs_f64();
+    let rendering_s = render_time.get().as_secs_f64();
+    let camera_s = camera_time.get().as_secs_f64();
+    let _ = started;
+    Ok(TrialResult {
+        name: spec.name.clone(),
+        description: spec.description.clone(),
+        scene: spec.scene.display().to_string(),
+        camera: spec.camera.preset.clone(),
+        adapter,
+        quick,
+        path_length_m: spec.path_length_m(),
+        teach: teach_summary,
+        replay: ReplaySummary {
+            outcome: outcome_kind,
+            frames: outcome.frames,
+            segments_reached: outcome.milestones,
+            segments: outcome.segments,
+            stops,
+            sim_time_s: replay_time_s,
+            sim_time_limit_s: limit_s,
+        },
+        metrics,
+        wall: WallTime {
+            total_s: started.elapsed().as_secs_f64(),
+            physics_s: camera_s - rendering_s,
+            rendering_s,
+            navigation_s: total - camera_s,
+        },
+        paper: spec.paper.clone(),
+        taught,
+        replayed,
+        errors,
+        decisions,
+    })
+}

@@ -1,0 +1,555 @@
+//! Trial files (`experiments/*.toml`): one paper trial each (paper §V; DESIGN.md "Scenes
+//! and trials") — the world, the camera, the taught path and speeds, the replay speeds,
+//! the start perturbation, latency, navigator overrides, the seed, and the numbers the
+//! paper reports for the side-by-side table.
+//!
+//! Parsing is strict (`deny_unknown_fields`); every error names the file, the line and
+//! the field, and what was expected.
+
+use std::path::{Path, PathBuf};
+
+use qualnav::replay::ReplayConfig;
+use qualnav::teach::TeachConfig;
+use serde::{Deserialize, Serialize};
+
+/// Why a trial file could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum SpecError {
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not TOML, or a field unknown, missing or of the wrong type.
+    #[error("{file}:{line}: field `{field}`: {message}")]
+    Parse {
+        file: PathBuf,
+        line: usize,
+        field: String,
+        message: String,
+    },
+    /// Parses, but a value is out of range or inconsistent.
+    #[error("{file}:{line}: field `{field}`: {message}")]
+    Invalid {
+        file: PathBuf,
+        line: usize,
+        field: String,
+        message: String,
+    },
+}
+
+impl SpecError {
+    /// The 1-based line the error points at, when there is one.
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            SpecError::Io { .. } => None,
+            SpecError::Parse { line, .. } | SpecError::Invalid { line, .. } => Some(*line),
+        }
+    }
+
+    /// The field the error names, when there is one.
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            SpecError::Io { .. } => None,
+            SpecError::Parse { field, .. } | SpecError::Invalid { field, .. } => Some(field),
+        }
+    }
+}
+
+/// What the paper reports for this trial (§V), for the summary table.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PaperResult {
+    /// Paper's outcome in words: `succeeds`, `fails`, `fails occasionally`.
+    pub outcome: String,
+    /// Maximum distance from the taught path, metres.
+    pub max_error_m: Option<f64>,
+    /// Final error, metres.
+    pub final_error_m: Option<f64>,
+    /// Share of the path with error below 0.2 m (0–1).
+    pub share_below_0_2_m: Option<f64>,
+    /// Path length, metres.
+    pub path_length_m: Option<f64>,
+    /// Where in the paper (section, figure).
+    pub source: String,
+}
+
+/// The camera: a preset of the simulator's camera model plus the few fields a trial may
+/// change.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraSpec {
+    /// `webcam` (the paper's QuickCam Pro 4000), `machine-vision` (§V-C) or `ideal`.
+    pub preset: String,
+    /// Image width, pixels (preset's when absent; the paper: 320).
+    pub width: Option<u32>,
+    /// Image height, pixels (preset's when absent; the paper: 240).
+    pub height: Option<u32>,
+    /// Horizontal field of view, degrees (preset's when absent).
+    pub hfov_deg: Option<f64>,
+    /// Frames per second of simulated time (paper's cameras: 15–30 Hz).
+    pub rate_hz: f64,
+}
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        Self {
+            preset: "webcam".into(),
+            width: None,
+            height: None,
+            hfov_deg: None,
+            rate_hz: 15.0,
+        }
+    }
+}
+
+/// The teaching run: a simulated person drives the waypoints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeachSpec {
+    /// Waypoints `[x, y]` in the world, metres; the robot starts on the first, facing
+    /// the second.
+    pub waypoints_m: Vec<[f64; 2]>,
+    /// Teaching forward speed, m/s (paper indoors 0.1, outdoors 0.75).
+    pub forward_mps: f64,
+    /// Teaching turn rate, deg/s (paper indoors 4, outdoors 6).
+    pub turn_rate_dps: f64,
+}
+
+/// Where the replay starts, relative to the taught start pose.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StartOffset {
+    /// Sideways, metres, positive to the left of the start heading.
+    pub lateral_m: f64,
+    /// Heading offset, degrees, positive = turned left (CCW).
+    pub yaw_deg: f64,
+}
+
+/// The replay run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplaySpec {
+    /// Replay forward speed, m/s (paper indoors 0.04, outdoors 0.35).
+    pub forward_mps: f64,
+    /// Replay turn rate, deg/s (paper indoors 3, outdoors 4).
+    pub turn_rate_dps: f64,
+    /// Start perturbation.
+    #[serde(default)]
+    pub start_offset: StartOffset,
+    /// The replay is cut off after this much simulated time, seconds (a trial that
+    /// goes wrong must end). Default: 3 × path length / forward speed + 60 s.
+    pub time_limit_s: Option<f64>,
+}
+
+/// Navigator parameter overrides (the nav crate's serde configs; their `Default` is the
+/// paper's). Replay speeds come from [`ReplaySpec`] and override `replay.control`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NavSpec {
+    pub teach: TeachConfig,
+    pub replay: ReplayConfig,
+}
+
+/// One trial file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrialSpec {
+    /// Short name (the results directory); defaults to the file stem.
+    #[serde(default)]
+    pub name: String,
+    /// What this trial reproduces (free text).
+    #[serde(default)]
+    pub description: String,
+    /// World file, relative to the trial file's directory.
+    pub scene: PathBuf,
+    /// Seed for the camera's sensor noise.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// The simulated base: command latency (the paper's reason to slow replay down),
+    /// speed and acceleration limits (defaults: the P3-AT's datasheet).
+    #[serde(default)]
+    pub base: qualnav_sim::base::BaseConfig,
+    #[serde(default)]
+    pub camera: CameraSpec,
+    pub teach: TeachSpec,
+    pub replay: ReplaySpec,
+    #[serde(default)]
+    pub nav: NavSpec,
+    #[serde(default)]
+    pub paper: PaperResult,
+    /// Directory of the trial file (set on load; relative paths resolve against it).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+    /// The trial file itself (set on load).
+    #[serde(skip)]
+    pub file: PathBuf,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+impl TrialSpec {
+    /// Reads and checks a trial file.
+    pub fn load(path: impl AsRef<Path>) -> Result<TrialSpec, SpecError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| SpecError::Io {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        let base_dir = path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
+        Self::parse(&text, path, base_dir)
+    }
+
+    /// Parses `text` as if read from `file`, resolving paths against `base_dir`.
+    pub fn parse(text: &str, file: &Path, base_dir: PathBuf) -> Result<TrialSpec, SpecError> {
+        let mut spec: TrialSpec = toml::from_str(text).map_err(|e| {
+            let span = e.span().unwrap_or(0..0);
+            let mut offset = span.start;
+            if span.is_empty() && offset > 0 && text.as_bytes().get(offset - 1) == Some(&b'\n') {
+                offset -= 1;
+            }
+            SpecError::Parse {
+                file: file.to_path_buf(),
+                line: line_of(text, offset),
+                field: field_at(text, offset),
+                message: e.message().trim().to_string(),
+            }
+        })?;
+        spec.base_dir = base_dir;
+        spec.file = file.to_path_buf();
+        if spec.name.is_empty() {
+            spec.name = file
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "trial".into());
+        }
+        spec.validate(text)?;
+        Ok(spec)
+    }
+
+    /// The world file's path.
+    pub fn scene_path(&self) -> PathBuf {
+        if self.scene.is_absolute() {
+            self.scene.clone()
+        } else {
+            self.base_dir.join(&self.scene)
+        }
+    }
+
+    /// Length of the waypoint polyline, metres.
+    pub fn path_length_m(&self) -> f64 {
+        self.teach
+            .waypoints_m
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum()
+    }
+
+    /// The same trial cut to the first `length_m` metres of its path (`--quick`): a
+    /// smoke run of every trial in minutes. The time limit, when given, is scaled down.
+    pub fn quick(&self, length_m: f64) -> TrialSpec {
+        let mut spec = self.clone();
+        let full = self.path_length_m();
+        if full <= length_m {
+            return spec;
+        }
+        let wp = &self.teach.waypoints_m;
+        let mut out = vec![wp[0]];
+        let mut left = length_m;
+        for w in wp.windows(2) {
+            let d = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+            if d >= left {
+                let t = left / d;
+                out.push([
+                    w[0][0] + t * (w[1][0] - w[0][0]),
+                    w[0][1] + t * (w[1][1] - w[0][1]),
+                ]);
+                break;
+            }
+            out.push(w[1]);
+            left -= d;
+        }
+        // A cut that lands within 5 cm of a waypoint would make a degenerate leg.
+        if out.len() > 2 {
+            let n = out.len();
+            if (out[n - 1][0] - out[n - 2][0]).hypot(out[n - 1][1] - out[n - 2][1]) < 0.05 {
+                out.pop();
+            }
+        }
+        spec.teach.waypoints_m = out;
+        spec.replay.time_limit_s = self.replay.time_limit_s.map(|t| t * length_m / full + 60.0);
+        spec
+    }
+
+    /// The replay's simulated-time limit, seconds.
+    pub fn replay_time_limit_s(&self) -> f64 {
+        self.replay
+            .time_limit_s
+            .unwrap_or(3.0 * self.path_length_m() / self.replay.forward_mps + 60.0)
+    }
+
+    /// The camera model the trial asks for.
+    pub fn camera_model(&self) -> qualnav_sim::camera::CameraModel {
+        // The preset name was checked by `validate`.
+        let mut model =
+            qualnav_sim::camera::CameraModel::preset(&self.camera.preset).unwrap_or_default();
+        if let Some(w) = self.camera.width {
+            model.width = w;
+        }
+        if let Some(h) = self.camera.height {
+            model.height = h;
+        }
+        if let Some(f) = self.camera.hfov_deg {
+            model.hfov_deg = f;
+        }
+        model.seed = self.seed;
+        model
+    }
+
+    /// The replay configuration with the trial's speeds.
+    pub fn replay_config(&self) -> ReplayConfig {
+        let mut config = self.nav.replay.clone();
+        config.control.forward_speed_mps = self.replay.forward_mps;
+        config.control.turn_rate_dps = self.replay.turn_rate_dps;
+        config
+    }
+
+    fn validate(&self, text: &str) -> Result<(), SpecError> {
+        let invalid = |field: &str, message: String| SpecError::Invalid {
+            file: self.file.clone(),
+            line: line_of_field(text, field),
+            field: field.to_string(),
+            message,
+        };
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(
+                    field,
+                    format!("expected a positive number, got {v}"),
+                ))
+            }
+        };
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(invalid(
+                "name",
+                format!(
+                    "expected letters, digits, '-' or '_' (it names a directory), got {:?}",
+                    self.name
+                ),
+            ));
+        }
+        if qualnav_sim::camera::CameraModel::preset(&self.camera.preset).is_none() {
+            return Err(invalid(
+                "camera.preset",
+                format!(
+                    "expected one of {:?}, got {:?}",
+                    qualnav_sim::camera::PRESETS,
+                    self.camera.preset
+                ),
+            ));
+        }
+        for (field, v) in [
+            ("camera.width", self.camera.width),
+            ("camera.height", self.camera.height),
+        ] {
+            if let Some(v) = v
+                && !(16..=4096).contains(&v)
+            {
+                return Err(invalid(
+                    field,
+                    format!("expected 16..=4096 pixels, got {v}"),
+                ));
+            }
+        }
+        if let Some(f) = self.camera.hfov_deg
+            && !(f.is_finite() && f > 1.0 && f < 179.0)
+        {
+            return Err(invalid(
+                "camera.hfov_deg",
+                format!("expected 1–179 degrees, got {f}"),
+            ));
+        }
+        positive("camera.rate_hz", self.camera.rate_hz)?;
+        self.base.validate().map_err(|e| invalid("base", e))?;
+        if self.teach.forward_mps > self.base.max_forward_mps {
+            return Err(invalid(
+                "teach.forward_mps",
+                format!(
+                    "{} m/s is above the base's max_forward_mps = {} (raise base.max_forward_mps)",
+                    self.teach.forward_mps, self.base.max_forward_mps
+                ),
+            ));
+        }
+        let wp = &self.teach.waypoints_m;
+        if wp.len() < 2 {
+            return Err(invalid(
+                "teach.waypoints_m",
+                format!("expected at least 2 waypoints, got {}", wp.len()),
+            ));
+        }
+        if let Some(i) = wp
+            .iter()
+            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
+            return Err(invalid(
+                "teach.waypoints_m",
+                format!("waypoint {i} is not a finite point: {:?}", wp[i]),
+            ));
+        }
+        if let Some(i) = wp
+            .windows(2)
+            .position(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) < 0.05)
+        {
+            return Err(invalid(
+                "teach.waypoints_m",
+                format!(
+                    "waypoints {i} and {} are less than 5 cm apart: {:?}, {:?}",
+                    i + 1,
+                    wp[i],
+                    wp[i + 1]
+                ),
+            ));
+        }
+        if self.replay.forward_mps > self.base.max_forward_mps {
+            return Err(invalid(
+                "replay.forward_mps",
+                format!(
+                    "{} m/s is above the base's max_forward_mps = {}",
+                    self.replay.forward_mps, self.base.max_forward_mps
+                ),
+            ));
+        }
+        positive("teach.forward_mps", self.teach.forward_mps)?;
+        positive("teach.turn_rate_dps", self.teach.turn_rate_dps)?;
+        positive("replay.forward_mps", self.replay.forward_mps)?;
+        positive("replay.turn_rate_dps", self.replay.turn_rate_dps)?;
+        if let Some(t) = self.replay.time_limit_s {
+            positive("replay.time_limit_s", t)?;
+        }
+        let o = self.replay.start_offset;
+        if !(o.lateral_m.is_finite() && o.lateral_m.abs() <= 10.0) {
+            return Err(invalid(
+                "replay.start_offset.lateral_m",
+                format!("expected metres within ±10, got {}", o.lateral_m),
+            ));
+        }
+        if !(o.yaw_deg.is_finite() && o.yaw_deg.abs() <= 90.0) {
+            return Err(invalid(
+                "replay.start_offset.yaw_deg",
+                format!("expected degrees within ±90, got {}", o.yaw_deg),
+            ));
+        }
+        if let Some(s) = self.paper.share_below_0_2_m
+            && !(0.0..=1.0).contains(&s)
+        {
+            return Err(invalid(
+                "paper.share_below_0_2_m",
+                format!("expected a share between 0 and 1, got {s}"),
+            ));
+        }
+        // The navigator checks its own configuration; name the section it lives in.
+        qualnav::teach::Teacher::new(self.nav.teach.clone())
+            .map_err(|e| invalid("nav.teach", e.to_string()))?;
+        Ok(())
+    }
+}
+
+/// 1-based line of a byte offset.
+fn line_of(text: &str, offset: usize) -> usize {
+    let end = offset.min(text.len());
+    text.as_bytes()[..end]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+/// Dotted name of the key at `offset`: the enclosing `[table]` header plus the key of
+/// the line (`replay.forward_mps`), or `(file)` when the error has no place.
+fn field_at(text: &str, offset: usize) -> String {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[offset..].find('\n').map_or(text.len(), |i| offset + i);
+    let line = text[line_start..line_end].trim();
+    let table = before[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    if line.starts_with('[') {
+        return line
+            .trim_matches(|c| c == '[' || c == ']')
+            .trim()
+            .to_string();
+    }
+    let key = line.split('=').next().unwrap_or("").trim();
+    match (table, key.is_empty()) {
+        (Some(t), false) => format!("{t}.{key}"),
+        (Some(t), true) => t,
+        (None, false) => key.to_string(),
+        (None, true) => "(file)".into(),
+    }
+}
+
+/// The line where a dotted field is written (its key under its table), else the
+/// table's header, else 1.
+fn line_of_field(text: &str, field: &str) -> usize {
+    let (table, key) = match field.rsplit_once('.') {
+        Some((t, k)) => (t, k),
+        None => ("", field),
+    };
+    let mut current = String::new();
+    let mut header_line = None;
+    for (i, raw) in text.lines().enumerate() {
+        let l = raw.trim();
+        if l.starts_with('[') {
+            current = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            if current == field {
+                header_line = Some(i + 1);
+            }
+            continue;
+        }
+        let k = l.split('=').next().unwrap_or("").trim();
+        if current == table && k == key && l.contains('=') {
+            return i + 1;
+        }
+        // Inline table `start_offset = { lateral_m = ... }` under `[replay]`.
+        if let Some((t, inner)) = table.rsplit_once('.')
+            && current == t
+            && k == inner
+        {
+            return i + 1;
+        }
+    }
+    header_line.unwrap_or(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn field_names_come_from_the_table_and_key() {
+        let text = "name = \"x\"\n[replay]\nforward_mps = -1\n";
+        let offset = text.find("-1").unwrap();
+        assert_eq!(field_at(text, offset), "replay.forward_mps");
+        assert_eq!(line_of(text, offset), 3);
+        assert_eq!(line_of_field(text, "replay.forward_mps"), 3);
+        assert_eq!(line_of_field(text, "name"), 1);
+    }
+}

@@ -1,0 +1,102 @@
+//! `qualnav batch` / `qualnav run` the way a user runs them: a tiny trial file in, a
+//! results directory with the summary, metrics, trajectories and plots out; a bad trial
+//! file is refused with its file, line and field, a non-zero exit, and nothing written.
+//! Needs an off-screen wgpu adapter (llvmpipe/lavapipe where there is no GPU).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn qualnav() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_qualnav"))
+}
+
+fn tiny() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/tests/data/tiny.toml")
+}
+
+#[test]
+fn batch_on_a_tiny_trial_writes_the_summary_and_every_per_trial_file() {
+    let out = tempfile::tempdir().unwrap();
+    let status = qualnav()
+        .arg("batch")
+        .arg(tiny())
+        .arg("--out")
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&status.stderr);
+    assert!(status.status.success(), "{stderr}");
+    // Progress on stderr: trial i/N, the phases, the result line.
+    assert!(stderr.contains("[1/1] tiny"), "{stderr}");
+    assert!(stderr.contains("replay: segment"), "{stderr}");
+    assert!(stderr.contains("tiny: finished"), "{stderr}");
+    let summary = std::fs::read_to_string(out.path().join("summary.md")).unwrap();
+    assert!(summary.contains("| tiny |"), "{summary}");
+    assert!(summary.contains("**finished**"), "{summary}");
+    for name in [
+        "metrics.json",
+        "trajectory.csv",
+        "decisions.csv",
+        "trajectory.png",
+        "error.png",
+    ] {
+        let p = out.path().join("tiny").join(name);
+        let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 100, "{} missing or empty", p.display());
+    }
+    let names: Vec<String> = std::fs::read_dir(out.path().join("tiny"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        names.iter().all(|n| !n.starts_with('.')),
+        "temporary files left: {names:?}"
+    );
+    let json = std::fs::read_to_string(out.path().join("tiny/metrics.json")).unwrap();
+    assert!(json.contains("\"outcome\": \"finished\""), "{json}");
+}
+
+#[test]
+fn a_bad_trial_file_is_refused_with_file_line_and_field_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(tiny()).unwrap();
+    let bad = text.replace("turn_rate_dps = 3.0", "turn_rate_dps = \"slow\"");
+    assert_ne!(bad, text);
+    let line = bad.lines().position(|l| l.contains("\"slow\"")).unwrap() + 1;
+    let file = dir.path().join("bad.toml");
+    std::fs::write(&file, bad).unwrap();
+    let out = dir.path().join("results");
+    for sub in ["batch", "run"] {
+        let status = qualnav()
+            .arg(sub)
+            .arg(&file)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&status.stderr);
+        assert!(!status.status.success(), "{sub}: {stderr}");
+        assert!(
+            stderr.contains(&format!("bad.toml:{line}")),
+            "{sub}: {stderr}"
+        );
+        assert!(stderr.contains("replay.turn_rate_dps"), "{sub}: {stderr}");
+        assert!(!out.exists(), "{sub} wrote {}", out.display());
+    }
+}
+
+#[test]
+fn batch_help_explains_inputs_and_outputs() {
+    let status = qualnav().args(["batch", "--help"]).output().unwrap();
+    let help = String::from_utf8_lossy(&status.stdout);
+    assert!(status.status.success());
+    for s in [
+        "experiments/*.toml",
+        "summary.md",
+        "metrics.json",
+        "--quick",
+        "--out",
+    ] {
+        assert!(help.contains(s), "help lacks {s}: {help}");
+    }
+}
