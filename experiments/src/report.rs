@@ -214,8 +214,8 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
         "Error = distance from the replayed ground-truth position to the taught ground-truth path. \
          Paper numbers from Chen & Birchfield 2006, §V. Renderer adapter: {adapter}. Batch wall time: {wall_s:.0} s.\n"
     );
-    s.push_str("| trial | path m | paper: outcome | paper: max / final / <0.2 m | outcome | segments | max error m | final error m | <0.2 m | stops | frames (teach+replay) | wall s (phys / render / nav) |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| trial | path m | paper: outcome | paper: max / final / <0.2 m | outcome | segments | progress | max error m | final error m | <0.2 m | stops | frames (teach+replay) | wall s (phys / render / nav) |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for row in rows {
         match row {
             SummaryRow::Ran(r) => {
@@ -223,7 +223,7 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
                 let m = &r.metrics;
                 let _ = writeln!(
                     s,
-                    "| {} | {:.1} | {} | {} / {} / {} | **{}** | {}/{} | {:.3} | {:.3} | {:.0} % | {} | {}+{} | {:.0} ({:.0} / {:.0} / {:.0}) |",
+                    "| {} | {:.1} | {} | {} / {} / {} | **{}** | {}/{} | {:.0} % | {:.3} | {:.3} | {:.0} % | {} | {}+{} | {:.0} ({:.0} / {:.0} / {:.0}) |",
                     r.name,
                     m.taught_length_m,
                     if p.outcome.is_empty() {
@@ -239,6 +239,7 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
                     r.replay.outcome.as_str(),
                     r.replay.segments_reached,
                     r.replay.segments,
+                    100.0 * m.progress,
                     m.max_error_m,
                     m.final_error_m,
                     100.0 * m.share_below_0_2_m,
@@ -254,7 +255,7 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
             SummaryRow::Failed { name, paper, error } => {
                 let _ = writeln!(
                     s,
-                    "| {name} | — | {} | {} / {} / — | **not run** | — | — | — | — | — | — | — |",
+                    "| {name} | — | {} | {} / {} / — | **not run** | — | — | — | — | — | — | — | — |",
                     if paper.outcome.is_empty() {
                         "—"
                     } else {
@@ -281,7 +282,8 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
         }
     }
     s.push_str(
-        "\nColumns: *segments* = milestones reached / segments taught; *final error* = distance to the taught \
+        "\nColumns: *path m* = length of the taught ground-truth path; *segments* = milestones reached / segments taught; \
+         *progress* = how far along the taught path the robot came to rest; *final error* = distance to the taught \
          path where the robot came to rest; *<0.2 m* = share of the replayed distance within 0.2 m of the taught \
          path; *stops* = times the navigator stopped for lost features (§III-B). Per trial: `<trial>/metrics.json`, \
          `trajectory.csv`, `decisions.csv`, `trajectory.png`, `error.png`.\n",
