@@ -44,6 +44,23 @@ fn full_frame(c: &mut Criterion) {
             std::hint::black_box(frame.gray.pixels()[0])
         })
     });
+    // The worst case: every frame stands 8 m from the last, so the sun's shadow map
+    // (kept while the robot stays near the same spot) is redrawn every frame, as it is
+    // whenever the sun or an occluder moves.
+    c.bench_function(
+        "render/parking_lot_webcam_320x240_shadow_every_frame",
+        |b| {
+            b.iter(|| {
+                i += 1;
+                let t = i as f64 / 30.0;
+                let x = -25.0 + 8.0 * (i % 2) as f64 + (0.75 * t) % 30.0;
+                let frame = renderer
+                    .render(&Pose3::from_ground(x, 0.0, 0.0), t)
+                    .expect("frame");
+                std::hint::black_box(frame.gray.pixels()[0])
+            })
+        },
+    );
 }
 
 criterion_group! {

@@ -61,6 +61,10 @@ impl Frame {
 /// Side of the sun's shadow map, texels, and the half-width of ground it covers, metres.
 const SHADOW_SIZE: u32 = 1024;
 const SHADOW_HALF_M: f64 = 30.0;
+/// The shadow map's centre moves in steps of this, metres: a whole number of texels (so
+/// the texel grid stays fixed in the world and shadows do not crawl), and coarse enough
+/// that a robot driving under a steady sun re-uses the same map for many frames.
+const SHADOW_STEP_M: f64 = 64.0 * 2.0 * SHADOW_HALF_M / SHADOW_SIZE as f64;
 /// Depth range of the sun's orthographic view, metres.
 const SHADOW_DEPTH_M: f64 = 400.0;
 const NEAR_M: f64 = 0.05;
@@ -254,6 +258,9 @@ pub struct Renderer {
 
     gain: f64,
     previous: Option<(f64, Pose3)>,
+    /// What the shadow map now holds: the sun's matrix and every occluder's pose in it.
+    /// A frame with the same key draws nothing new into it, so it keeps it.
+    shadow_key: Option<Vec<[[f32; 4]; 4]>>,
     /// Triangles in the world's static geometry plus occluders.
     pub triangles: usize,
     /// Static objects drawn with a texture.
@@ -847,6 +854,7 @@ impl Renderer {
             padded_row_bytes,
             gain: camera.exposure_gain,
             previous: None,
+            shadow_key: None,
             triangles,
             textured_objects: world.textured_objects,
             gpu,
@@ -944,6 +952,7 @@ impl Renderer {
         let weight = (self.gain / k as f64) as f32;
 
         let light_view_proj = self.light_matrix(&light, &world_from_camera);
+        let mut shadow_key = vec![to_gpu(&light_view_proj)];
         let align = self.globals_stride();
         for (s, (t, pose)) in poses.iter().enumerate() {
             let globals = self.globals(&light, *t, pose, &light_view_proj, weight);
@@ -956,10 +965,14 @@ impl Renderer {
                 let p = occ.pose_at(*t);
                 let m = Pose3::from_position_ypr(p.position_m, p.yaw_deg, 0.0, 0.0);
                 let slot = 1 + s * self.occluders.len() + o;
+                let model = to_gpu(&pose_to_mat(&m));
+                if s == k - 1 {
+                    shadow_key.push(model);
+                }
                 self.gpu.queue.write_buffer(
                     &self.model_buffer,
                     slot as u64 * self.model_stride,
-                    bytemuck::cast_slice(&to_gpu(&pose_to_mat(&m))),
+                    bytemuck::cast_slice(&model),
                 );
             }
         }
@@ -979,8 +992,10 @@ impl Renderer {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("frame"),
             });
-        {
-            // The sun's view at the current time (sub-frame k - 1).
+        // The sun's view at the current time (sub-frame k - 1), drawn only when it
+        // changed: the sun moved, an occluder moved, or the map's centre stepped on.
+        let shadow_fresh = self.shadow_key.as_ref() == Some(&shadow_key);
+        if !shadow_fresh {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("shadow"),
                 color_attachments: &[],
@@ -1091,6 +1106,7 @@ impl Renderer {
             },
         );
         self.gpu.queue.submit([encoder.finish()]);
+        self.shadow_key = Some(shadow_key);
 
         let (gray, rgb) = self.read_back()?;
         let gray = GrayImage::new(w as usize, h as usize, gray)
@@ -1165,7 +1181,12 @@ impl Renderer {
         } else {
             0.0
         };
-        let focus = [c[0] + fwd[0] * ahead, c[1] + fwd[1] * ahead, 0.0];
+        let step = |v: f64| (v / SHADOW_STEP_M).round() * SHADOW_STEP_M;
+        let focus = [
+            step(c[0] + fwd[0] * ahead),
+            step(c[1] + fwd[1] * ahead),
+            0.0,
+        ];
         let texel = 2.0 * SHADOW_HALF_M / SHADOW_SIZE as f64;
         let snap = |v: f64| (v / texel).round() * texel;
         let (fx, fy) = (snap(dot(r, focus)), snap(dot(u, focus)));
@@ -1376,4 +1397,48 @@ fn downsample(src: &[[u8; 4]], side: usize) -> Vec<[u8; 4]> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A kept shadow map must give the very frame a freshly drawn one gives: render a
+    /// frame after one far away (map redrawn) and after one in the same shadow step (map
+    /// kept), and compare both with a new renderer's first frame. (Keeping the far
+    /// pose's map instead fails: the parked cars' shadows are in view.)
+    #[test]
+    fn kept_shadow_map_gives_the_frame_a_fresh_one_gives() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/parking_lot.toml");
+        let scene = Scene::load(path).expect("parking lot world");
+        let mut camera = CameraModel::webcam();
+        // Fixed gain: the frames differ only by how the shadow map came to be.
+        camera.auto_gain = None;
+        let pose = Pose3::from_ground(-10.0, 0.0, 20.0);
+        let near = Pose3::from_ground(-10.1, 0.05, 20.0);
+        let far = Pose3::from_ground(12.0, 3.0, 200.0);
+        let t = 4.0;
+
+        let fresh = Renderer::new(&scene, &camera)
+            .expect("renderer")
+            .render(&pose, t)
+            .expect("frame");
+        let mut kept = Renderer::new(&scene, &camera).expect("renderer");
+        kept.render(&far, t).expect("frame");
+        let key_far = kept.shadow_key.clone();
+        let after_far = kept.render(&pose, t).expect("frame");
+        assert_ne!(kept.shadow_key, key_far, "a far pose's map is redrawn");
+        let key_pose = kept.shadow_key.clone();
+        kept.render(&near, t).expect("frame");
+        assert_eq!(
+            kept.shadow_key, key_pose,
+            "the same shadow step keeps the map"
+        );
+        let after_near = kept.render(&pose, t).expect("frame");
+        assert!(
+            fresh.gray == after_far.gray,
+            "redrawn map changed the frame"
+        );
+        assert!(fresh.gray == after_near.gray, "kept map changed the frame");
+    }
 }
