@@ -7,14 +7,31 @@
 //! frame compares their x-coordinates with the milestone image's (§II-D, [`control`]):
 //! votes, decision, bang-bang command.
 //!
-//! **Milestone detection** (§IV-B, Fig. 5). The mean squared error of the x-coordinates
-//! against the milestone falls while the robot approaches the milestone and rises after
-//! it. The milestone is taken as reached when the error has *risen on
-//! `milestone_rise_frames` (2) consecutive frames*, each rise measured over the same
-//! features in both frames (so a feature dropping out does not fake a rise). A single
-//! noisy frame can therefore not trigger it: a spike is followed by a fall, and after a
-//! single low outlier the error falls again on the next frame, both of which reset the
-//! count. The cost is a delay of `milestone_rise_frames` frames past the minimum.
+//! **Milestone detection** (§IV-B, Fig. 5). The error of the x-coordinates against the
+//! milestone falls while the robot approaches the milestone and rises after it; the
+//! milestone is where it starts to rise. Taken literally ("the MSE rose on 2 frames")
+//! this fires early when the replay is slower than the teaching — as the paper's always
+//! is (100 → 40 mm/s indoors): per frame the error then changes 2.5× less than when
+//! taught, and the changes caused by the bang-bang steering and by noise dominate it.
+//! So, with no absolute threshold (the paper found none that works everywhere):
+//!
+//! - The error is taken *heading-free*: each feature's x error minus the frame's median
+//!   x error. A turn shifts all features sideways by about the same amount; approaching
+//!   the milestone spreads them apart, which is what tells where along the path we are.
+//! - The segment's error *level* starts at the first tracked frame's heading-free MSE and
+//!   moves by each frame's change measured over the same features in both frames (a
+//!   feature dropping out does not fake a rise or fall).
+//! - The milestone is reached when the level has stayed above its running minimum for
+//!   `milestone_rise_frames` (2) frames and has risen above it by a margin that scales
+//!   with the error itself: the larger of [`NOISE_FACTOR`] × the noise of its
+//!   frame-to-frame changes (robustly, from the median absolute deviation of the
+//!   differences of its last [`LEVEL_NOISE_WINDOW`] changes, so that the trend does not
+//!   count as noise) and [`RISE_FRACTION_OF_FALL`] of its fall from the segment's
+//!   peak to the minimum; at least [`MIN_LEVEL_CHANGES`] changes must have been seen. On
+//!   clean data this is the literal rule (detected 2 frames after the minimum); with
+//!   noise a rise must stand out of the noise.
+//! - The minimum's frame is where the milestone was: the next segment is acquired there
+//!   (the last [`MILESTONE_HISTORY_FRAMES`] frames are kept) and tracked forward.
 //!
 //! **Correspondence across segments.** Stored patches are tracked from their first-image
 //! position, shifted by the median image offset (current − milestone) of the features of
@@ -51,8 +68,8 @@ pub struct ReplayConfig {
     pub control: ControlConfig,
     /// Tracking knobs.
     pub klt: KltConfig,
-    /// Consecutive rising frames of the MSE that mark the milestone (see module docs).
-    /// Default 2.
+    /// Frames the error level must have stayed above its minimum (and risen above it by
+    /// the noise margin) to mark the milestone (see module docs). Default 2.
     pub milestone_rise_frames: usize,
     /// A loss of at least this fraction of the tracked features within
     /// `loss_window_frames` frames is an occlusion: stop (§III-B). Default 0.5.
@@ -222,7 +239,8 @@ pub struct Decision {
 struct Active {
     index: usize,
     current: Point,
-    /// Squared x error in the previous frame (for the same-set rise test).
+    /// Squared heading-free x error (x error minus the frame's median x error) in the
+    /// previous frame, for the same-set rise test.
     previous_sq_err: Option<f32>,
 }
 
@@ -236,8 +254,9 @@ pub struct Replayer {
     state: ReplayState,
     frames: u64,
     last_time_s: f64,
-    /// Pyramids of the last `milestone_rise_frames` frames, oldest first (the last one is
-    /// the previous frame): the next segment is acquired in the frame of the MSE minimum.
+    /// Pyramids of the last [`MILESTONE_HISTORY_FRAMES`] frames, oldest first (the last
+    /// one is the previous frame): the next segment is acquired in the frame of the MSE
+    /// minimum.
     history: VecDeque<Pyramid>,
     /// Patch pyramids of the current segment's stored features (built at its start).
     patches: Vec<Pyramid>,
@@ -253,7 +272,19 @@ pub struct Replayer {
     /// Tracked count before the loss that stopped us.
     count_before_loss: usize,
     stopped_since_s: Option<f64>,
+    /// Frames since the error level's minimum (it has stayed above it since).
     rises: usize,
+    /// The segment's error level: the first heading-free MSE, then moved by each frame's
+    /// same-set change (so features dropping out do not move it).
+    level: Option<f64>,
+    level_min: f64,
+    level_peak: f64,
+    /// Fall of the level from its peak to its minimum.
+    level_fall: f64,
+    min_frame: u64,
+    /// Recent frame-to-frame changes of the level, for its noise.
+    level_changes: VecDeque<f64>,
+    risen_by_margin: bool,
 }
 
 impl Replayer {
@@ -304,6 +335,13 @@ impl Replayer {
             count_before_loss: 0,
             stopped_since_s: None,
             rises: 0,
+            level: None,
+            level_min: 0.0,
+            level_peak: 0.0,
+            level_fall: 0.0,
+            min_frame: 0,
+            level_changes: VecDeque::new(),
+            risen_by_margin: false,
         };
         replayer.enter_segment(0);
         Ok(replayer)
@@ -359,15 +397,19 @@ impl Replayer {
 
         match self.state {
             ReplayState::Driving if !self.needs_acquire => {
-                self.track(&pyramid);
+                self.track(&pyramid, frame_index);
                 if self.occlusion_detected() {
                     self.stop(frame.time_s);
-                } else if self.rises >= self.config.milestone_rise_frames {
+                } else if self.rises >= self.config.milestone_rise_frames
+                    && self.risen_by_margin
+                    && self.level_changes.len() >= MIN_LEVEL_CHANGES
+                {
                     milestone = Some(MilestoneEvent {
                         segment: self.segment,
                         detected_frame: frame_index,
-                        minimum_frame: frame_index - self.rises as u64,
+                        minimum_frame: self.min_frame,
                     });
+                    let since_min = (frame_index - self.min_frame) as usize;
                     self.offset = self.median_offset();
                     if self.segment + 1 >= self.route.segments.len() {
                         self.state = ReplayState::Finished;
@@ -376,10 +418,10 @@ impl Replayer {
                         self.enter_segment(self.segment + 1);
                         acquired = true;
                         // The robot was at the milestone — where the next segment's first
-                        // image was taught — at the MSE minimum, `rises` frames ago:
+                        // image was taught — at the MSE minimum, `since_min` frames ago:
                         // establish correspondence there, then catch up frame by frame.
                         let history = std::mem::take(&mut self.history);
-                        let skip = history.len().saturating_sub(self.rises);
+                        let skip = history.len().saturating_sub(since_min);
                         let mut frames: Vec<&Pyramid> = history.iter().skip(skip).collect();
                         frames.push(&pyramid);
                         self.acquire_at_segment_start(&frames, frame.time_s);
@@ -398,7 +440,7 @@ impl Replayer {
             ReplayState::Finished | ReplayState::Lost => unreachable!("handled above"),
         }
         self.history.push_back(pyramid);
-        while self.history.len() > self.config.milestone_rise_frames {
+        while self.history.len() > MILESTONE_HISTORY_FRAMES {
             self.history.pop_front();
         }
         Ok(self.decision(frame_index, frame.time_s, acquired, milestone))
@@ -427,6 +469,9 @@ impl Replayer {
         self.active.clear();
         self.needs_acquire = true;
         self.rises = 0;
+        self.level = None;
+        self.level_changes.clear();
+        self.risen_by_margin = false;
         self.recent_counts.clear();
     }
 
@@ -561,13 +606,23 @@ impl Replayer {
     }
 
     /// Tracks the active features into the new frame and updates the rise count.
-    fn track(&mut self, pyramid: &Pyramid) {
+    fn track(&mut self, pyramid: &Pyramid, frame_index: u64) {
         let Some(previous) = self.history.back() else {
             return;
         };
         let points: Vec<Point> = self.active.iter().map(|a| a.current).collect();
         let tracks = track_features(&self.config.klt, previous, pyramid, &points, None);
         let seg = &self.route.segments[self.segment];
+        // The heading part of the error: a turn shifts every feature sideways by about
+        // the same amount, approaching the milestone spreads them (see module docs).
+        let mut errors: Vec<f32> = self
+            .active
+            .iter()
+            .zip(&tracks)
+            .filter(|(_, t)| t.status.is_tracked())
+            .map(|(a, t)| t.point.x - seg.features[a.index].milestone.x)
+            .collect();
+        let shift = median(&mut errors);
         let (mut now, mut before, mut compared) = (0.0f64, 0.0f64, 0usize);
         let mut kept = Vec::with_capacity(self.active.len());
         for (mut a, t) in self.active.iter().copied().zip(tracks) {
@@ -575,7 +630,7 @@ impl Replayer {
                 continue;
             }
             a.current = t.point;
-            let err = t.point.x - seg.features[a.index].milestone.x;
+            let err = t.point.x - seg.features[a.index].milestone.x - shift;
             let sq = err * err;
             if let Some(prev) = a.previous_sq_err {
                 now += f64::from(sq);
@@ -586,13 +641,48 @@ impl Replayer {
             self.last_known[a.index] = a.current;
             kept.push(a);
         }
-        self.active = kept;
-        // The MSE rose when it did over the same features in both frames.
-        if compared > 0 && now > before {
-            self.rises += 1;
+        let mean_sq = if kept.is_empty() {
+            0.0
         } else {
-            self.rises = 0;
+            kept.iter()
+                .filter_map(|a| a.previous_sq_err)
+                .map(f64::from)
+                .sum::<f64>()
+                / kept.len() as f64
+        };
+        self.active = kept;
+        let level = match self.level {
+            None => {
+                self.level_min = mean_sq;
+                self.level_peak = mean_sq;
+                self.level_fall = 0.0;
+                self.min_frame = frame_index;
+                mean_sq
+            }
+            Some(level) => {
+                let change = if compared > 0 {
+                    (now - before) / compared as f64
+                } else {
+                    0.0
+                };
+                self.level_changes.push_back(change);
+                while self.level_changes.len() > LEVEL_NOISE_WINDOW {
+                    self.level_changes.pop_front();
+                }
+                level + change
+            }
+        };
+        self.level = Some(level);
+        self.level_peak = self.level_peak.max(level);
+        if level <= self.level_min {
+            self.level_min = level;
+            self.level_fall = self.level_peak - level;
+            self.min_frame = frame_index;
         }
+        let margin = (RISE_FRACTION_OF_FALL * self.level_fall)
+            .max(NOISE_FACTOR * change_noise(&self.level_changes));
+        self.rises = (frame_index - self.min_frame) as usize;
+        self.risen_by_margin = level - self.level_min > margin;
         self.recent_counts.push_back(self.active.len());
         while self.recent_counts.len() > self.config.loss_window_frames.max(1) + 1 {
             self.recent_counts.pop_front();
@@ -725,6 +815,37 @@ fn patch_ncc(patch: &FloatImage, image: &FloatImage, at: Point) -> Option<f32> {
         return None;
     }
     Some((cov / (var_p * var_i).sqrt()) as f32)
+}
+
+/// Frame-to-frame changes of the error level needed before a milestone can be declared
+/// (a noise estimate from fewer is meaningless).
+pub const MIN_LEVEL_CHANGES: usize = 5;
+/// Frame-to-frame changes the level's noise is estimated from.
+pub const LEVEL_NOISE_WINDOW: usize = 10;
+/// A rise must exceed this fraction of the level's fall from its peak to its minimum:
+/// small enough that on clean data the milestone is still detected 2 frames after the
+/// minimum, large enough to need a rise at all when the noise estimate is ~0.
+pub const RISE_FRACTION_OF_FALL: f64 = 0.005;
+/// A rise must exceed this many standard deviations of the level's frame-to-frame noise.
+pub const NOISE_FACTOR: f64 = 3.0;
+/// Frames kept to acquire the next segment in the frame of the MSE minimum (1 s at
+/// 30 fps, 2 s at the simulator's 15 fps).
+pub const MILESTONE_HISTORY_FRAMES: usize = 30;
+
+/// The standard deviation of the noise in frame-to-frame changes, robustly: 1.4826 ×
+/// the median absolute deviation of their differences, ÷ √3. Differencing the changes
+/// removes the level's trend (its fall toward and rise after the minimum), which would
+/// otherwise count as noise; for white noise of σ in the level, a change has σ√2 and a
+/// difference of changes σ√6.
+fn change_noise(changes: &VecDeque<f64>) -> f64 {
+    let mut second: Vec<f32> = changes
+        .iter()
+        .zip(changes.iter().skip(1))
+        .map(|(a, b)| (b - a) as f32)
+        .collect();
+    let m = median(&mut second);
+    let mut dev: Vec<f32> = second.iter().map(|x| (x - m).abs()).collect();
+    1.4826 * f64::from(median(&mut dev)) / 3f64.sqrt()
 }
 
 /// Median of the values (0 for none); reorders `values`.
