@@ -83,11 +83,10 @@ impl<C: Camera> Camera for TimedCamera<C> {
 }
 
 const START: [f64; 2] = [0.0, 0.0];
-/// Teach and replay speed. Replaying slower than teaching (the paper's 100 → 40 mm/s)
-/// currently loses the route after a few segments: the replayer's milestone test fires
-/// early when the view changes slowly (reported to the navigator's issue); at equal
-/// speeds the seam is exercised end to end.
-const SPEED_MPS: f64 = 0.2;
+/// Teach and replay speeds: the paper's indoor trial (§V-A) teaches at 100 mm/s and,
+/// because of latency, replays 2.5× slower at 40 mm/s.
+const TEACH_SPEED_MPS: f64 = 0.1;
+const REPLAY_SPEED_MPS: f64 = 0.04;
 const END: [f64; 2] = [2.0, 0.0];
 
 fn simulation(scene: &Scene, start: [f64; 2], yaw_deg: f64) -> Simulation {
@@ -123,7 +122,7 @@ fn simulated_camera_feeds_nav_teacher_then_replayer_to_the_end() {
     let teacher = SimTeacher::new(
         vec![START, END],
         TeacherConfig {
-            forward_mps: SPEED_MPS,
+            forward_mps: TEACH_SPEED_MPS,
             ..TeacherConfig::default()
         },
         &base_config,
@@ -173,7 +172,7 @@ fn simulated_camera_feeds_nav_teacher_then_replayer_to_the_end() {
     let (shared, camera, mut base, clock) = seam::bodies(sim, Box::new(renderer));
     let mut camera = TimedCamera(camera, camera_time.clone());
     let mut config = ReplayConfig::default();
-    config.control.forward_speed_mps = SPEED_MPS;
+    config.control.forward_speed_mps = REPLAY_SPEED_MPS;
     let mut replayer = Replayer::new(route, config).expect("replayer");
     let loops_started = Instant::now();
     let outcome = replay_loop(&mut camera, &mut base, &mut replayer, |_, _| {
