@@ -58,7 +58,10 @@ fn tiny_trial_replays_to_the_end_of_the_taught_path_with_small_error() {
         result.errors[0]
     );
     assert!(m.max_error_m < 0.15, "max error {} m", m.max_error_m);
-    assert!(m.final_error_m < 0.1, "final error {} m", m.final_error_m);
+    // Where it comes to rest: the 5 cm start offset, plus the stop after the last
+    // milestone (0.2 m/s × 0.1 s latency + 0.2² / (2 × 0.3 m/s²) ≈ 0.09 m of coasting,
+    // which can carry it past the taught end).
+    assert!(m.final_error_m < 0.15, "final error {} m", m.final_error_m);
     assert!(
         m.final_to_taught_end_m < 0.3,
         "ended {} m from the taught end",
@@ -99,7 +102,13 @@ fn tiny_trial_replays_to_the_end_of_the_taught_path_with_small_error() {
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(trial_dir.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(json["replay"]["outcome"], "finished");
-    assert_eq!(json["metrics"]["max_error_m"].as_f64(), Some(m.max_error_m));
+    // serde_json's default float parsing may differ in the last bit.
+    let json_max = json["metrics"]["max_error_m"].as_f64().unwrap();
+    assert!(
+        (json_max - m.max_error_m).abs() < 1e-12,
+        "{json_max} vs {}",
+        m.max_error_m
+    );
     let csv = std::fs::read_to_string(trial_dir.join("trajectory.csv")).unwrap();
     assert_eq!(
         csv.lines().filter(|l| l.starts_with("teach,")).count(),
