@@ -87,7 +87,12 @@ fn occluded_for_a_few_frames_stops_then_resumes_and_finishes() {
     // Driving up to the occluder; stopped (and commanding a stop) while it is there.
     assert!((0..36).all(|i| state(i) == ReplayState::Driving));
     for d in &decisions[36..44] {
-        assert_eq!(d.state, ReplayState::OccludedStopped, "frame {}", d.frame_index);
+        assert_eq!(
+            d.state,
+            ReplayState::OccludedStopped,
+            "frame {}",
+            d.frame_index
+        );
         assert_eq!(d.command, Command::Stop);
         assert_eq!(d.velocity, Velocity::STOP);
     }
