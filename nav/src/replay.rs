@@ -66,7 +66,7 @@ use crate::route::{Route, RouteError};
 pub struct ReplayConfig {
     /// Dead zone, speeds and steering (§II-D; paper indoor replay: 5 px, 40 mm/s, 3°/s).
     pub control: ControlConfig,
-    /// Tracking knobs.
+    /// Tracking knobs; default `KltConfig::for_camera_frames()` (tuned for sensor noise).
     pub klt: KltConfig,
     /// Frames the error level must have stayed above its minimum (and risen above it by
     /// the noise margin) to mark the milestone (see module docs). Default 2.
@@ -80,7 +80,9 @@ pub struct ReplayConfig {
     pub min_features: usize,
     /// A segment start finds its features when at least this fraction of the stored ones
     /// is found (else the offset search runs, then the replayer stops and retries).
-    /// Default 0.5.
+    /// Default 0.25: about half the features a forward camera stores lie on the near
+    /// ground, whose 25×25 patches change with perspective after a lateral offset and
+    /// rightly fail the correlation test, so half of all stored features was out of reach.
     pub acquire_fraction: f32,
     /// While stopped, resume once this fraction of the features tracked before the loss
     /// is re-acquired (and at least `min_features`). Default 0.7.
@@ -106,12 +108,12 @@ impl Default for ReplayConfig {
     fn default() -> Self {
         Self {
             control: ControlConfig::default(),
-            klt: KltConfig::default(),
+            klt: KltConfig::for_camera_frames(),
             milestone_rise_frames: 2,
             sudden_loss_fraction: 0.5,
             loss_window_frames: 3,
             min_features: 5,
-            acquire_fraction: 0.5,
+            acquire_fraction: 0.25,
             resume_fraction: 0.7,
             lost_timeout_s: 10.0,
             acquire_min_displacement_px: 0.001,

@@ -28,7 +28,8 @@ pub struct TeachConfig {
     /// this fraction of `segment_duration_s` (shorter ones would give replay a milestone
     /// almost on top of the previous one). Default 0.5.
     pub min_final_segment_fraction: f64,
-    /// Selection and tracking knobs.
+    /// Selection and tracking knobs; default `KltConfig::for_camera_frames()` (tuned for
+    /// sensor noise).
     pub klt: KltConfig,
 }
 
@@ -39,7 +40,7 @@ impl Default for TeachConfig {
             max_features: 50,
             patch_size: 25,
             min_final_segment_fraction: 0.5,
-            klt: KltConfig::default(),
+            klt: KltConfig::for_camera_frames(),
         }
     }
 }

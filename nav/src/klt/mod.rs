@@ -87,6 +87,23 @@ pub struct KltConfig {
     pub illumination: Illumination,
 }
 
+impl KltConfig {
+    /// The tracker as the navigator runs it on camera frames (the default of
+    /// `TeachConfig::klt` and `ReplayConfig::klt`). Sensor noise of a webcam (σ ≈ 5–6
+    /// gray levels, measured on the simulator's webcam preset) makes the subpixel
+    /// iteration jitter by more than the 0.01 px that clean images converge to — most
+    /// features were lost as not converged — so it stops at 0.1 px, as Birchfield's KLT
+    /// does; and it lifts the residue of true matches in high-contrast windows (median
+    /// 3.6, up to 10.5 on a noise-only pair), so the residue limit is 12.
+    pub fn for_camera_frames() -> Self {
+        Self {
+            min_displacement_px: 0.1,
+            max_residue: 12.0,
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for KltConfig {
     fn default() -> Self {
         Self {
