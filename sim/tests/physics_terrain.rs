@@ -172,3 +172,27 @@ fn pedestrian_walks_its_script_and_pushes_the_robot_aside() {
     println!("pedestrian shoved the robot {moved:.3} m");
     assert!(moved > 0.05, "robot not pushed ({moved} m)");
 }
+
+#[test]
+fn robot_starts_on_the_floor_of_a_room_with_a_ceiling_and_on_a_platform_it_starts_on() {
+    // A room: floor, a ceiling slab at 3 m, a desk (0.75 m) the start point is under.
+    // Highest-surface placement put the robot on the roof of the room.
+    let room = "[[plane]]\ncenter_m = [0.0, 0.0]\nsize_m = [10.0, 10.0]\nmaterial = { texture = \"planks\" }\n\
+                [[plane]]\ncenter_m = [0.0, 0.0]\nsize_m = [10.0, 10.0]\nz_m = 3.0\nmaterial = { texture = \"concrete\" }\n";
+    let mut sim = sim_in(room, [0.0, 0.0], 0.0);
+    sim.run_for(1.0);
+    let z = sim.ground_truth().world_from_robot.translation_m[2];
+    assert!(z.abs() < 0.3, "robot origin at z = {z} m, not on the floor");
+
+    // A 0.6 m platform (a box on the ground): the robot starting on it stands on it,
+    // not on the ground buried inside it.
+    let platform = "[[plane]]\ncenter_m = [0.0, 0.0]\nsize_m = [20.0, 10.0]\nmaterial = { texture = \"concrete\" }\n\
+                    [[box]]\npose = { position_m = [0.0, 0.0, 0.0] }\nsize_m = [4.0, 4.0, 0.6]\nmaterial = { texture = \"concrete\" }\n";
+    let mut sim = sim_in(platform, [0.0, 0.0], 0.0);
+    sim.run_for(1.0);
+    let z = sim.ground_truth().world_from_robot.translation_m[2];
+    assert!(
+        (z - 0.6).abs() < 0.3,
+        "robot origin at z = {z} m, not on the platform"
+    );
+}

@@ -264,8 +264,10 @@ impl World {
         // Fill the broad phase so the start position can be ray cast.
         rapier.detect_collisions(&(), &());
         let [x, y] = start_xy_m;
-        // Highest ground under the footprint's centre and wheel contacts: the robot
-        // starts just above it and settles.
+        // The floor under the footprint's centre and wheel contacts (the highest of the
+        // five, for a start across a step): the robot starts just above it and settles.
+        // Headroom: the chassis and the camera mast, with margin.
+        const START_HEADROOM_M: f64 = 0.6;
         let footprint = [
             [0.0, 0.0],
             [0.5 * robot.wheelbase_m, 0.5 * robot.track_m],
@@ -277,7 +279,7 @@ impl World {
         let mut ground_z: Option<f64> = None;
         for [fx, fy] in footprint {
             let (wx, wy) = (x + c * fx - s * fy, y + s * fx + c * fy);
-            if let Some(z) = terrain::ground_below(&rapier, wx, wy, None) {
+            if let Some(z) = terrain::floor_below(&rapier, wx, wy, START_HEADROOM_M) {
                 ground_z = Some(ground_z.map_or(z, |g| g.max(z)));
             }
         }

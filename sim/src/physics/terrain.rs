@@ -251,6 +251,37 @@ pub fn build_static(scene: &Scene, world: &mut PhysicsWorld) -> Result<usize, Te
     Ok(n)
 }
 
+/// Height of the floor under `(x, y)` for placing the robot: the lowest fixed surface
+/// there with `headroom_m` of free space above it. Not the highest surface: the top of a
+/// room's ceiling slab is the highest surface under every point of the room, and a robot
+/// that starts under a desk stands on the floor, not on the desk. A surface buried inside
+/// another solid (the ground under a platform) has no headroom and is passed over.
+pub fn floor_below(world: &PhysicsWorld, x_m: f64, y_m: f64, headroom_m: f64) -> Option<f64> {
+    let top = 100.0_f32;
+    let pipeline = world.query_pipeline_with_filter(QueryFilter::only_fixed());
+    // The same jitter as `ground_below`, for rays through a shared triangle edge.
+    [[0.0, 0.0], [1e-3, 0.0], [0.0, 1e-3], [-1e-3, -1e-3]]
+        .iter()
+        .find_map(|[dx, dy]| {
+            let (x, y) = ((x_m + dx) as f32, (y_m + dy) as f32);
+            let mut surfaces: Vec<f32> = pipeline
+                .intersect_ray(
+                    Ray::new(Vector::new(x, y, top), -Vector::Z),
+                    2.0 * top,
+                    true,
+                )
+                .map(|(_, _, hit)| top - hit.time_of_impact)
+                .collect();
+            surfaces.sort_by(f32::total_cmp);
+            surfaces.into_iter().find(|&z| {
+                // Starting a solid ray inside a collider hits it at once: no headroom.
+                let up = Ray::new(Vector::new(x, y, z + 1e-3), Vector::Z);
+                pipeline.cast_ray(&up, headroom_m as f32, true).is_none()
+            })
+        })
+        .map(f64::from)
+}
+
 /// Height of the highest ground surface under `(x, y)` and its material, by a ray cast
 /// straight down (for placing the robot and for tests); `None` over nothing.
 pub fn ground_below(
