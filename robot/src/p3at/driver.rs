@@ -633,6 +633,10 @@ impl Worker {
                     let mut state = self.shared.lock();
                     state.status.link = LinkState::Failed(reason.clone());
                     state.desired = Velocity::STOP;
+                    // Nothing is sent any more; say so in the same update that reports
+                    // the failure, so no observer sees a failed link still "commanding"
+                    // the old velocity (the robot's watchdog stops it).
+                    state.status.commanded = Velocity::STOP;
                     drop(state);
                     self.shared.changed.notify_all();
                     return Err(P3atError::LinkLost(reason));
