@@ -12,87 +12,22 @@
 
 #[path = "../tests/support/mod.rs"]
 mod support;
+mod thread_cpu;
 
 use std::hint::black_box;
 
-use criterion::measurement::{Measurement, ValueFormatter};
-use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::measurement::Measurement;
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use qualnav::replay::{ReplayConfig, Replayer};
 use qualnav::teach::{TeachConfig, Teacher};
 use support::*;
-
-/// CPU time of the calling thread, nanoseconds.
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec and the clock id a constant.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-struct ThreadCpu;
-
-struct Nanos;
-
-impl ValueFormatter for Nanos {
-    fn scale_values(&self, typical_ns: f64, values: &mut [f64]) -> &'static str {
-        let (factor, unit) = if typical_ns < 1e3 {
-            (1.0, "ns")
-        } else if typical_ns < 1e6 {
-            (1e-3, "µs")
-        } else {
-            (1e-6, "ms")
-        };
-        values.iter_mut().for_each(|v| *v *= factor);
-        unit
-    }
-
-    fn scale_throughputs(&self, _: f64, _: &Throughput, _: &mut [f64]) -> &'static str {
-        "-"
-    }
-
-    fn scale_for_machines(&self, _: &mut [f64]) -> &'static str {
-        "ns"
-    }
-}
-
-impl Measurement for ThreadCpu {
-    type Intermediate = u64;
-    type Value = u64;
-
-    fn start(&self) -> u64 {
-        thread_cpu_ns()
-    }
-
-    fn end(&self, start: u64) -> u64 {
-        thread_cpu_ns() - start
-    }
-
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-
-    fn zero(&self) -> u64 {
-        0
-    }
-
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-
-    fn formatter(&self) -> &dyn ValueFormatter {
-        &Nanos
-    }
-}
+use thread_cpu::ThreadCpuTime;
 
 fn wall(c: &mut Criterion) {
     benches(c, "");
 }
 
-fn cpu(c: &mut Criterion<ThreadCpu>) {
+fn cpu(c: &mut Criterion<ThreadCpuTime>) {
     benches(c, "cpu/");
 }
 
@@ -190,7 +125,7 @@ fn benches<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
 criterion_group!(navigator, wall);
 criterion_group! {
     name = navigator_cpu;
-    config = Criterion::default().with_measurement(ThreadCpu);
+    config = Criterion::default().with_measurement(ThreadCpuTime);
     targets = cpu
 }
 criterion_main!(navigator, navigator_cpu);
