@@ -230,6 +230,8 @@ pub struct Renderer {
     shadow_pipeline: wgpu::RenderPipeline,
     world_pipeline: wgpu::RenderPipeline,
     world_blend_pipeline: wgpu::RenderPipeline,
+    /// Depth only, before each blended sub-frame (motion blur).
+    world_depth_pipeline: wgpu::RenderPipeline,
     sky_pipeline: wgpu::RenderPipeline,
     sky_blend_pipeline: wgpu::RenderPipeline,
     sensor_pipeline: wgpu::RenderPipeline,
@@ -462,7 +464,9 @@ impl Renderer {
             },
             alpha: wgpu::BlendComponent::REPLACE,
         };
-        let make_world = |blend: Option<wgpu::BlendState>| {
+        let make_world = |blend: Option<wgpu::BlendState>,
+                          depth: wgpu::DepthStencilState,
+                          write_mask: wgpu::ColorWrites| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("world"),
                 layout: Some(&world_layout),
@@ -473,7 +477,7 @@ impl Renderer {
                     buffers: &[Some(vertex_layout.clone())],
                 },
                 primitive: no_cull,
-                depth_stencil: Some(depth_state(true, wgpu::CompareFunction::Less)),
+                depth_stencil: Some(depth),
                 multisample: Default::default(),
                 fragment: Some(wgpu::FragmentState {
                     module: &world_shader,
@@ -482,7 +486,7 @@ impl Renderer {
                     targets: &[Some(wgpu::ColorTargetState {
                         format: HDR_FORMAT,
                         blend,
-                        write_mask: wgpu::ColorWrites::ALL,
+                        write_mask,
                     })],
                 }),
                 multiview_mask: None,
@@ -517,8 +521,22 @@ impl Renderer {
                 cache: None,
             })
         };
-        let world_pipeline = make_world(None);
-        let world_blend_pipeline = make_world(Some(additive));
+        let all = wgpu::ColorWrites::ALL;
+        let world_pipeline = make_world(None, depth_state(true, wgpu::CompareFunction::Less), all);
+        // Motion blur adds sub-frames: each must add only its visible surfaces, so a
+        // depth-only pass lays the nearest depth first and the blended pass draws the
+        // fragments at that depth (without it, surfaces drawn before the nearer one in
+        // front of them would be added too).
+        let world_depth_pipeline = make_world(
+            None,
+            depth_state(true, wgpu::CompareFunction::Less),
+            wgpu::ColorWrites::empty(),
+        );
+        let world_blend_pipeline = make_world(
+            Some(additive),
+            depth_state(false, wgpu::CompareFunction::LessEqual),
+            all,
+        );
         let sky_pipeline = make_sky(None);
         let sky_blend_pipeline = make_sky(Some(additive));
         let ss_constant = [("SS", camera.supersample as f64)];
@@ -830,6 +848,7 @@ impl Renderer {
             shadow_pipeline,
             world_pipeline,
             world_blend_pipeline,
+            world_depth_pipeline,
             sky_pipeline,
             sky_blend_pipeline,
             sensor_pipeline,
@@ -1045,6 +1064,10 @@ impl Renderer {
             let blend = k > 1;
             let offset = s as u32 * align as u32;
             pass.set_bind_group(2, &self.material_bind, &[]);
+            if blend {
+                pass.set_pipeline(&self.world_depth_pipeline);
+                self.draw_geometry(&mut pass, s, offset, false);
+            }
             pass.set_pipeline(if blend {
                 &self.world_blend_pipeline
             } else {
