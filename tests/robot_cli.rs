@@ -15,6 +15,10 @@ use qualnav::drive::Frame;
 use qualnav::image::GrayImage;
 use qualnav::teach::{TeachConfig, Teacher};
 
+#[path = "../robot/tests/common/frames.rs"]
+mod frames;
+use frames::forward_frames;
+
 const BIN: &str = env!("CARGO_BIN_EXE_qualnav");
 
 /// `qualnav robot emulate` on a free port; returns the child and `tcp:127.0.0.1:PORT`.
@@ -52,59 +56,6 @@ fn start_emulator() -> EmulatorProcess {
     EmulatorProcess { child, port }
 }
 
-/// A deterministic texture of smooth blobs of many sizes: good KLT corners everywhere.
-fn texture(width: usize, height: usize, seed: u32) -> GrayImage {
-    let mut state = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
-    let mut rand = move || {
-        state ^= state << 13;
-        state ^= state >> 17;
-        state ^= state << 5;
-        state
-    };
-    let blobs: Vec<(f32, f32, f32, f32)> = (0..400)
-        .map(|_| {
-            let x = (rand() % width as u32) as f32;
-            let y = (rand() % height as u32) as f32;
-            let r = 3.0 + (rand() % 20) as f32;
-            let v = (rand() % 200) as f32 - 100.0;
-            (x, y, r, v)
-        })
-        .collect();
-    GrayImage::from_fn(width, height, |x, y| {
-        let mut v = 128.0f32;
-        for &(bx, by, r, a) in &blobs {
-            let d2 = (x as f32 - bx).powi(2) + (y as f32 - by).powi(2);
-            if d2 < r * r * 4.0 {
-                v += a * (-d2 / (r * r)).exp();
-            }
-        }
-        v.clamp(0.0, 255.0) as u8
-    })
-}
-
-/// Frames of a forward drive towards the textured wall: magnification about the image
-/// centre growing 1 % a frame, bilinearly sampled.
-fn frames(count: usize) -> Vec<GrayImage> {
-    let world = texture(640, 480, 11);
-    let px = |x: f32, y: f32| f32::from(world.get(x as usize, y as usize).unwrap_or(0));
-    (0..count)
-        .map(|i| {
-            let zoom = 1.0 + 0.01 * i as f32;
-            GrayImage::from_fn(320, 240, |x, y| {
-                let wx = 320.0 + (x as f32 - 160.0) / zoom;
-                let wy = 240.0 + (y as f32 - 120.0) / zoom;
-                let (x0, y0) = (wx.floor(), wy.floor());
-                let (fx, fy) = (wx - x0, wy - y0);
-                let v = px(x0, y0) * (1.0 - fx) * (1.0 - fy)
-                    + px(x0 + 1.0, y0) * fx * (1.0 - fy)
-                    + px(x0, y0 + 1.0) * (1.0 - fx) * fy
-                    + px(x0 + 1.0, y0 + 1.0) * fx * fy;
-                v.round() as u8
-            })
-        })
-        .collect()
-}
-
 fn write_pngs(dir: &Path, images: &[GrayImage]) {
     std::fs::create_dir_all(dir).unwrap();
     for (i, g) in images.iter().enumerate() {
@@ -134,7 +85,7 @@ fn check_connects_reports_and_closes() {
 #[test]
 fn replay_follows_a_route_on_the_emulated_robot() {
     let tmp = tempfile::tempdir().unwrap();
-    let images = frames(44);
+    let images = forward_frames(44, 0.01, 11);
     // Teach offline from the first 36 frames (15 fps) with the real Teacher.
     let mut teacher = Teacher::new(TeachConfig::default()).unwrap();
     for (i, image) in images[..36].iter().enumerate() {
@@ -191,7 +142,7 @@ fn replay_follows_a_route_on_the_emulated_robot() {
 #[test]
 fn qualnav_replay_with_robot_drives_the_emulated_robot() {
     let tmp = tempfile::tempdir().unwrap();
-    let images = frames(44);
+    let images = forward_frames(44, 0.01, 11);
     let frames_dir = tmp.path().join("frames");
     write_pngs(&frames_dir, &images[..36]);
     // Teach offline with `qualnav teach --frames`, replay on the robot with

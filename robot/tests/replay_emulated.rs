@@ -113,7 +113,7 @@ fn teach_route(frames_dir: &Path, saved_dir: &Path) -> Route {
 #[test]
 fn teach_then_replay_on_the_emulated_robot_follows_the_route() {
     let tmp = tempfile::tempdir().unwrap();
-    let frames = forward_frames(44, 0.01);
+    let frames = forward_frames(44, 0.01, 7);
     let teach_dir = tmp.path().join("teach");
     write_frames(&teach_dir, &frames[..36]);
     let route = teach_route(&teach_dir, &tmp.path().join("saved"));
@@ -178,7 +178,7 @@ fn offline_route(frames: &[GrayImage]) -> Route {
 #[test]
 fn the_robot_is_left_safe_when_the_camera_stream_ends_early() {
     let tmp = tempfile::tempdir().unwrap();
-    let frames = forward_frames(36, 0.01);
+    let frames = forward_frames(36, 0.01, 7);
     let route = offline_route(&frames);
     write_frames(tmp.path(), &frames[..10]);
     let rig = tcp_rig(EmulatorConfig::default());
@@ -201,7 +201,7 @@ fn the_robot_is_left_safe_when_the_camera_stream_ends_early() {
 
 #[test]
 fn the_robot_is_left_safe_when_the_camera_fails_or_hangs() {
-    let frames = forward_frames(36, 0.01);
+    let frames = forward_frames(36, 0.01, 7);
     let route = offline_route(&frames);
     for hang in [false, true] {
         let rig = tcp_rig(EmulatorConfig::default());
@@ -257,7 +257,7 @@ fn the_robot_is_left_safe_when_the_camera_fails_or_hangs() {
 
 #[test]
 fn the_robot_is_left_safe_when_the_navigator_is_lost() {
-    let frames = forward_frames(36, 0.01);
+    let frames = forward_frames(36, 0.01, 7);
     let route = offline_route(&frames);
     // A camera that sees nothing the route knows: a blank wall.
     let tmp = tempfile::tempdir().unwrap();
@@ -289,7 +289,7 @@ fn the_robot_is_left_safe_when_the_navigator_is_lost() {
 #[test]
 fn ctrl_c_during_replay_stops_and_closes() {
     let tmp = tempfile::tempdir().unwrap();
-    let frames = forward_frames(36, 0.01);
+    let frames = forward_frames(36, 0.01, 7);
     let route = offline_route(&frames);
     write_frames(tmp.path(), &frames);
     let rig = tcp_rig(EmulatorConfig::default());
@@ -317,7 +317,7 @@ fn ctrl_c_during_replay_stops_and_closes() {
 #[test]
 fn the_operator_quitting_ends_teaching_and_keeps_the_route() {
     let tmp = tempfile::tempdir().unwrap();
-    write_frames(tmp.path(), &forward_frames(36, 0.01));
+    write_frames(tmp.path(), &forward_frames(36, 0.01, 7));
     let rig = tcp_rig(EmulatorConfig::default());
     let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
     // The camera shares the stop signal, as in the CLI: quitting must end the stream,
