@@ -204,5 +204,119 @@ fn every_world_file_loads() {
             n += 1;
         }
     }
-    assert!(n >= 3, "expected the world files in scenes/, found {n}");
+    assert!(n >= 7, "expected the world files in scenes/, found {n}");
+}
+
+fn world(file: &str) -> Scene {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
+    Scene::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Whether ground point `p` lies inside the footprint of a box at least `min_height_m`
+/// tall.
+fn inside_a_box(s: &Scene, p: [f64; 2], min_height_m: f64) -> bool {
+    s.boxes.iter().any(|b| {
+        let (sin, cos) = b.pose.yaw_deg.to_radians().sin_cos();
+        let (dx, dy) = (p[0] - b.pose.position_m[0], p[1] - b.pose.position_m[1]);
+        // Into the box's own axes.
+        let (lx, ly) = (cos * dx + sin * dy, -sin * dx + cos * dy);
+        b.size_m[2] >= min_height_m && lx.abs() < b.size_m[0] / 2.0 && ly.abs() < b.size_m[1] / 2.0
+    })
+}
+
+/// Whether the ground-level sight line from `a` to `b` passes through a box at least
+/// `min_height_m` tall (sampled every 5 cm).
+fn sight_blocked(s: &Scene, a: [f64; 2], b: [f64; 2], min_height_m: f64) -> bool {
+    let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.05).ceil() as usize;
+    (1..n).any(|i| {
+        let f = i as f64 / n as f64;
+        let p = [a[0] + (b[0] - a[0]) * f, a[1] + (b[1] - a[1]) * f];
+        inside_a_box(s, p, min_height_m)
+    })
+}
+
+/// When and where an occluder first crosses the line y = 0 (the campus route's first
+/// leg), sampled every 10 ms over its first `span_s` seconds of motion.
+fn crossing_of_y0(o: &qualnav_scenes::Occluder, span_s: f64) -> (f64, f64) {
+    let mut previous = o.pose_at(o.start_time_s).position_m;
+    let steps = (span_s / 0.01) as usize;
+    for i in 1..=steps {
+        let t = o.start_time_s + i as f64 * 0.01;
+        let p = o.pose_at(t).position_m;
+        if (previous[1] > 0.0) != (p[1] > 0.0) {
+            return (t, p[0]);
+        }
+        previous = p;
+    }
+    panic!("{} never crosses y = 0", o.name);
+}
+
+#[test]
+fn campus_occluders_are_hidden_until_they_cross_the_route_in_front_of_the_replay() {
+    // experiments/dynamic-objects.toml replays the sidewalk y = 0 eastwards from x = 0
+    // at 0.35 m/s: at x - 4 m (four metres short of the crossing) after (x - 4) / 0.35 s.
+    let s = world("campus.toml");
+    assert!(s.occluders.len() >= 3, "pedestrian (two parts) and van");
+    let replay_mps = 0.35;
+    for o in &s.occluders {
+        let start = o.pose_at(0.0).position_m;
+        // Before it moves it stands inside a building, invisible to the teach.
+        assert!(
+            inside_a_box(&s, [start[0], start[1]], o.size_m[2] + o.z_m),
+            "{} waits at {start:?}, not inside a building",
+            o.name
+        );
+        assert_eq!(o.pose_at(o.start_time_s).position_m, start);
+        let (t, x) = crossing_of_y0(o, 60.0);
+        let robot_x = replay_mps * t;
+        let ahead = x - robot_x;
+        assert!(
+            (3.0..6.0).contains(&ahead),
+            "{} crosses the route at x = {x:.1}, t = {t:.1} s: {ahead:.1} m ahead of the              replaying robot (at x = {robot_x:.1})",
+            o.name
+        );
+        // The teach (0.75 m/s) was well past that place by then.
+        assert!(0.75 * o.start_time_s > x + 5.0, "{}", o.name);
+        // Where it ends up, nothing on the first leg can see it: behind the camera
+        // (west of the robot by then) or behind a building.
+        let end = o.pose_at(1e6).position_m;
+        if end[0] > robot_x {
+            for k in 0..=40 {
+                let from = [k as f64, 0.0];
+                assert!(
+                    sight_blocked(&s, from, [end[0], end[1]], 2.0),
+                    "{} parked at {end:?} is in sight from {from:?}",
+                    o.name
+                );
+            }
+        }
+    }
+    let names: Vec<&str> = s.occluders.iter().map(|o| o.name.as_str()).collect();
+    assert!(names.iter().any(|n| n.contains("pedestrian")), "{names:?}");
+    assert!(names.iter().any(|n| n.contains("van")), "{names:?}");
+    // The pedestrian first, the van later (Fig. 11: frames 265 and 684).
+    let first = |needle: &str| {
+        s.occluders
+            .iter()
+            .filter(|o| o.name.contains(needle))
+            .map(|o| crossing_of_y0(o, 60.0).0)
+            .fold(f64::MAX, f64::min)
+    };
+    assert!(first("pedestrian") + 30.0 < first("van"));
+}
+
+#[test]
+fn trees_world_is_mostly_foliage() {
+    // The failure case needs leaves to fill the view: most of the world's objects are
+    // foliage (crowns, bushes, foliage walls).
+    let s = world("trees.toml");
+    let foliage = |m: &qualnav_scenes::Material| m.texture == Some(TextureName::Foliage);
+    let n_foliage = s.boxes.iter().filter(|b| foliage(&b.material)).count()
+        + s.cylinders.iter().filter(|c| foliage(&c.material)).count()
+        + s.billboards.iter().filter(|b| foliage(&b.material)).count();
+    assert!(
+        n_foliage * 2 > s.object_count() && n_foliage > 200,
+        "{n_foliage} foliage objects of {}",
+        s.object_count()
+    );
 }
