@@ -20,7 +20,9 @@
 //!   the milestone spreads them apart, which is what tells where along the path we are.
 //! - The segment's error *level* starts at the first tracked frame's heading-free MSE and
 //!   moves by each frame's change measured over the same features in both frames (a
-//!   feature dropping out does not fake a rise or fall).
+//!   feature dropping out does not fake a rise or fall). A feature whose frame-to-frame
+//!   motion departs from the others' by more than `max_motion_deviation_px` has slipped
+//!   to a wrong place and is dropped, so that its jump does not step the level up.
 //! - The milestone is reached when the level has stayed above its running minimum for
 //!   `milestone_rise_frames` (2) frames and has risen above it by a margin that scales
 //!   with the error itself: the larger of [`NOISE_FACTOR`] × the noise of its
@@ -30,13 +32,20 @@
 //!   peak to the minimum; at least [`MIN_LEVEL_CHANGES`] changes must have been seen. On
 //!   clean data this is the literal rule (detected 2 frames after the minimum); with
 //!   noise a rise must stand out of the noise.
+//! - No milestone is declared before the robot has driven the segment for its taught
+//!   duration (`min_segment_fraction` × the route's segment duration, stops not counted):
+//!   the replay is slower than the teaching (§V), so an earlier rise is noise. Without
+//!   this, each early milestone left the robot a little further short of the next
+//!   segment's first image, never past it, until its features could no longer be found
+//!   (the simulated ramp trials: 1.5–6 m short when lost).
 //! - The minimum's frame is where the milestone was: the next segment is acquired there
 //!   (the last [`MILESTONE_HISTORY_FRAMES`] frames are kept) and tracked forward.
 //!
 //! **Correspondence across segments.** Stored patches are tracked from their first-image
-//! position, shifted by the median image offset (current − milestone) of the features of
-//! the segment just completed: if the robot is yawed or displaced at the milestone, the
-//! next segment's features are displaced the same way. If too few features are found, a
+//! position, shifted by the median image offset (current − milestone, in the frame of
+//! the MSE minimum, where the next segment is acquired) of the features of the segment
+//! just completed: if the robot is yawed or displaced at the milestone, the next
+//! segment's features are displaced the same way. If too few features are found, a
 //! small set of horizontal offsets is searched (a yawed start moves every feature
 //! sideways by the same amount).
 //!
@@ -57,7 +66,7 @@ use crate::control::{
 };
 use crate::drive::{Frame, Velocity};
 use crate::image::{FloatImage, GrayImage, Pyramid};
-use crate::klt::{KltConfig, Point, track_features};
+use crate::klt::{KltConfig, LostReason, Point, Track, TrackStatus, track_features};
 use crate::route::{Route, RouteError};
 
 /// Replay parameters; `Default` gives the paper's values where it has them.
@@ -102,6 +111,24 @@ pub struct ReplayConfig {
     /// Horizontal offsets, pixels, tried at a segment start when the predicted positions
     /// find too few features. Default ±8, ±16, ±24 px.
     pub acquire_search_px: Vec<f32>,
+    /// A milestone is not declared before the robot has driven (not counting stops) this
+    /// fraction of the route's segment duration in the segment. The paper's replay is
+    /// always slower than its teaching (§V: by 1.5–2.5×), so a taught segment takes at
+    /// least its taught time to replay; a rise of the error level earlier than that is
+    /// a transient (a steering change, a feature slipping and recovering), not the
+    /// milestone. Set it below the ratio of replay to teaching speed when replaying faster
+    /// than taught. Default 1.0.
+    pub min_segment_fraction: f64,
+    /// While driving, a feature whose frame-to-frame displacement differs from the
+    /// median displacement of the tracked features by more than this, pixels, has
+    /// slipped to a wrong place and is dropped (as lost). A turn moves every feature by
+    /// about the same amount and the replay's forward motion spreads them by at most a
+    /// few pixels a frame, but a feature on repetitive texture jumps by 10–20 px — and,
+    /// its error then jumping too, steps the error level up by more than the whole
+    /// approach lowers it in a frame, which the rise test takes for the milestone (seen
+    /// in the simulated ramp trial: +490 px² from one feature that jumped 18 px, against
+    /// a median change of −0.6 px²). 0 keeps every tracked feature. Default 6 px.
+    pub max_motion_deviation_px: f32,
 }
 
 impl Default for ReplayConfig {
@@ -119,6 +146,8 @@ impl Default for ReplayConfig {
             acquire_min_displacement_px: 0.001,
             acquire_min_ncc: 0.8,
             acquire_search_px: vec![-8.0, 8.0, -16.0, 16.0, -24.0, 24.0],
+            min_segment_fraction: 1.0,
+            max_motion_deviation_px: 6.0,
         }
     }
 }
@@ -235,6 +264,13 @@ pub struct Decision {
     pub acquired: bool,
     /// A milestone reached in this step (the segment index then already moved on).
     pub milestone: Option<MilestoneEvent>,
+    /// The segment's heading-free error level (see the module docs), px²; `None` before
+    /// its first tracked frame.
+    pub level_px2: Option<f64>,
+    /// The level's running minimum in this segment, px².
+    pub level_min_px2: Option<f64>,
+    /// How far the level must rise above its minimum to mark the milestone, px².
+    pub rise_margin_px2: Option<f64>,
 }
 
 #[derive(Clone, Copy)]
@@ -269,6 +305,8 @@ pub struct Replayer {
     needs_acquire: bool,
     /// Image offset (current − milestone) carried to the next segment's start.
     offset: Point,
+    /// Positions of the active features in the frame of the level's minimum.
+    at_min: Vec<(usize, Point)>,
     /// Tracked counts of the last frames, for the sudden-loss test.
     recent_counts: VecDeque<usize>,
     /// Tracked count before the loss that stopped us.
@@ -284,8 +322,17 @@ pub struct Replayer {
     /// Fall of the level from its peak to its minimum.
     level_fall: f64,
     min_frame: u64,
+    /// Time of the frame of the level's minimum, seconds.
+    min_time_s: f64,
+    /// Time the robot has driven in this segment (commanded to move), seconds; the
+    /// segment is entered at the previous milestone's minimum frame.
+    segment_driven_s: f64,
+    /// The last step commanded motion (so the time to this frame was driven).
+    moving: bool,
     /// Recent frame-to-frame changes of the level, for its noise.
     level_changes: VecDeque<f64>,
+    /// The rise above `level_min` that marks the milestone (last computed).
+    margin: f64,
     risen_by_margin: bool,
 }
 
@@ -305,6 +352,18 @@ impl Replayer {
             ("acquire_fraction", config.acquire_fraction),
             ("resume_fraction", config.resume_fraction),
         ];
+        if !(config.max_motion_deviation_px.is_finite() && config.max_motion_deviation_px >= 0.0) {
+            return Err(ReplayError::Config(format!(
+                "max_motion_deviation_px must be a non-negative number, got {}",
+                config.max_motion_deviation_px
+            )));
+        }
+        if !(config.min_segment_fraction.is_finite() && config.min_segment_fraction >= 0.0) {
+            return Err(ReplayError::Config(format!(
+                "min_segment_fraction must be a non-negative number, got {}",
+                config.min_segment_fraction
+            )));
+        }
         for (name, value) in fractions {
             if !(0.0..=1.0).contains(&value) {
                 return Err(ReplayError::Config(format!(
@@ -333,6 +392,7 @@ impl Replayer {
             active: Vec::new(),
             needs_acquire: true,
             offset: Point::new(0.0, 0.0),
+            at_min: Vec::new(),
             recent_counts: VecDeque::new(),
             count_before_loss: 0,
             stopped_since_s: None,
@@ -342,7 +402,11 @@ impl Replayer {
             level_peak: 0.0,
             level_fall: 0.0,
             min_frame: 0,
+            min_time_s: 0.0,
+            segment_driven_s: 0.0,
+            moving: false,
             level_changes: VecDeque::new(),
+            margin: 0.0,
             risen_by_margin: false,
         };
         replayer.enter_segment(0);
@@ -387,6 +451,7 @@ impl Replayer {
             });
         }
         let frame_index = self.frames;
+        let dt_s = frame.time_s - self.last_time_s;
         self.frames += 1;
         self.last_time_s = frame.time_s;
         if self.state.is_terminal() {
@@ -399,12 +464,18 @@ impl Replayer {
 
         match self.state {
             ReplayState::Driving if !self.needs_acquire => {
-                self.track(&pyramid, frame_index);
+                if self.moving {
+                    self.segment_driven_s += dt_s;
+                }
+                self.track(&pyramid, frame_index, frame.time_s);
+                let min_driven_s =
+                    self.config.min_segment_fraction * self.route.settings.segment_duration_s;
                 if self.occlusion_detected() {
                     self.stop(frame.time_s);
                 } else if self.rises >= self.config.milestone_rise_frames
                     && self.risen_by_margin
                     && self.level_changes.len() >= MIN_LEVEL_CHANGES
+                    && self.segment_driven_s + 1e-9 >= min_driven_s
                 {
                     milestone = Some(MilestoneEvent {
                         segment: self.segment,
@@ -412,12 +483,15 @@ impl Replayer {
                         minimum_frame: self.min_frame,
                     });
                     let since_min = (frame_index - self.min_frame) as usize;
-                    self.offset = self.median_offset();
+                    let driven_since_min_s = frame.time_s - self.min_time_s;
+                    self.carry_offset();
                     if self.segment + 1 >= self.route.segments.len() {
                         self.state = ReplayState::Finished;
                         self.active.clear();
                     } else {
                         self.enter_segment(self.segment + 1);
+                        // The frames since the minimum were driven in the new segment.
+                        self.segment_driven_s = driven_since_min_s;
                         acquired = true;
                         // The robot was at the milestone — where the next segment's first
                         // image was taught — at the MSE minimum, `since_min` frames ago:
@@ -445,7 +519,9 @@ impl Replayer {
         while self.history.len() > MILESTONE_HISTORY_FRAMES {
             self.history.pop_front();
         }
-        Ok(self.decision(frame_index, frame.time_s, acquired, milestone))
+        let decision = self.decision(frame_index, frame.time_s, acquired, milestone);
+        self.moving = decision.command != Command::Stop;
+        Ok(decision)
     }
 
     fn enter_segment(&mut self, segment: usize) {
@@ -470,6 +546,7 @@ impl Replayer {
             .collect();
         self.active.clear();
         self.needs_acquire = true;
+        self.segment_driven_s = 0.0;
         self.rises = 0;
         self.level = None;
         self.level_changes.clear();
@@ -608,12 +685,13 @@ impl Replayer {
     }
 
     /// Tracks the active features into the new frame and updates the rise count.
-    fn track(&mut self, pyramid: &Pyramid, frame_index: u64) {
+    fn track(&mut self, pyramid: &Pyramid, frame_index: u64, time_s: f64) {
         let Some(previous) = self.history.back() else {
             return;
         };
         let points: Vec<Point> = self.active.iter().map(|a| a.current).collect();
-        let tracks = track_features(&self.config.klt, previous, pyramid, &points, None);
+        let mut tracks = track_features(&self.config.klt, previous, pyramid, &points, None);
+        self.drop_slipped(&points, &mut tracks);
         let seg = &self.route.segments[self.segment];
         // The heading part of the error: a turn shifts every feature sideways by about
         // the same amount, approaching the milestone spreads them (see module docs).
@@ -625,7 +703,8 @@ impl Replayer {
             .map(|(a, t)| t.point.x - seg.features[a.index].milestone.x)
             .collect();
         let shift = median(&mut errors);
-        let (mut now, mut before, mut compared) = (0.0f64, 0.0f64, 0usize);
+        // Each feature's change of squared error since the previous frame.
+        let mut changes: Vec<f32> = Vec::with_capacity(self.active.len());
         let mut kept = Vec::with_capacity(self.active.len());
         for (mut a, t) in self.active.iter().copied().zip(tracks) {
             if !t.status.is_tracked() {
@@ -635,9 +714,7 @@ impl Replayer {
             let err = t.point.x - seg.features[a.index].milestone.x - shift;
             let sq = err * err;
             if let Some(prev) = a.previous_sq_err {
-                now += f64::from(sq);
-                before += f64::from(prev);
-                compared += 1;
+                changes.push(sq - prev);
             }
             a.previous_sq_err = Some(sq);
             self.last_known[a.index] = a.current;
@@ -659,13 +736,15 @@ impl Replayer {
                 self.level_peak = mean_sq;
                 self.level_fall = 0.0;
                 self.min_frame = frame_index;
+                self.min_time_s = time_s;
+                self.at_min = self.active.iter().map(|a| (a.index, a.current)).collect();
                 mean_sq
             }
             Some(level) => {
-                let change = if compared > 0 {
-                    (now - before) / compared as f64
-                } else {
+                let change = if changes.is_empty() {
                     0.0
+                } else {
+                    changes.iter().map(|&c| f64::from(c)).sum::<f64>() / changes.len() as f64
                 };
                 self.level_changes.push_back(change);
                 while self.level_changes.len() > LEVEL_NOISE_WINDOW {
@@ -680,14 +759,47 @@ impl Replayer {
             self.level_min = level;
             self.level_fall = self.level_peak - level;
             self.min_frame = frame_index;
+            self.min_time_s = time_s;
+            self.at_min.clear();
+            self.at_min
+                .extend(self.active.iter().map(|a| (a.index, a.current)));
         }
-        let margin = (RISE_FRACTION_OF_FALL * self.level_fall)
+        self.margin = (RISE_FRACTION_OF_FALL * self.level_fall)
             .max(NOISE_FACTOR * change_noise(&self.level_changes));
         self.rises = (frame_index - self.min_frame) as usize;
-        self.risen_by_margin = level - self.level_min > margin;
+        self.risen_by_margin = level - self.level_min > self.margin;
         self.recent_counts.push_back(self.active.len());
         while self.recent_counts.len() > self.config.loss_window_frames.max(1) + 1 {
             self.recent_counts.pop_front();
+        }
+    }
+
+    /// Marks as lost the tracks whose displacement from `points` departs from the median
+    /// displacement by more than `max_motion_deviation_px` (see its docs).
+    fn drop_slipped(&self, points: &[Point], tracks: &mut [Track]) {
+        let limit = self.config.max_motion_deviation_px;
+        if limit <= 0.0 {
+            return;
+        }
+        let moved = |p: &Point, t: &Track| Point::new(t.point.x - p.x, t.point.y - p.y);
+        let (mut dx, mut dy): (Vec<f32>, Vec<f32>) = points
+            .iter()
+            .zip(tracks.iter())
+            .filter(|(_, t)| t.status.is_tracked())
+            .map(|(p, t)| {
+                let d = moved(p, t);
+                (d.x, d.y)
+            })
+            .unzip();
+        // With fewer than three there is no majority to tell the slipped one by.
+        if dx.len() < 3 {
+            return;
+        }
+        let typical = Point::new(median(&mut dx), median(&mut dy));
+        for (p, t) in points.iter().zip(tracks.iter_mut()) {
+            if t.status.is_tracked() && moved(p, t).distance(typical) > limit {
+                t.status = TrackStatus::Lost(LostReason::Inconsistent);
+            }
         }
     }
 
@@ -700,16 +812,18 @@ impl Replayer {
         most > 0 && (most - now) as f32 >= self.config.sudden_loss_fraction * most as f32
     }
 
-    fn median_offset(&self) -> Point {
+    /// The median offset (current − milestone) of the features of the segment just
+    /// completed in the frame of its minimum — the frame the next segment is acquired in.
+    fn carry_offset(&mut self) {
         let seg = &self.route.segments[self.segment];
-        let mut dx: Vec<f32> = Vec::with_capacity(self.active.len());
-        let mut dy: Vec<f32> = Vec::with_capacity(self.active.len());
-        for a in &self.active {
-            let m = seg.features[a.index].milestone;
-            dx.push(a.current.x - m.x);
-            dy.push(a.current.y - m.y);
+        let mut dx: Vec<f32> = Vec::with_capacity(self.at_min.len());
+        let mut dy: Vec<f32> = Vec::with_capacity(self.at_min.len());
+        for &(index, current) in &self.at_min {
+            let m = seg.features[index].milestone;
+            dx.push(current.x - m.x);
+            dy.push(current.y - m.y);
         }
-        Point::new(median(&mut dx), median(&mut dy))
+        self.offset = Point::new(median(&mut dx), median(&mut dy));
     }
 
     fn decision(
@@ -787,6 +901,9 @@ impl Replayer {
             stored: seg.features.len(),
             acquired,
             milestone,
+            level_px2: self.level,
+            level_min_px2: self.level.map(|_| self.level_min),
+            rise_margin_px2: self.level.map(|_| self.margin),
         }
     }
 }

@@ -154,6 +154,9 @@ pub enum LostReason {
     LargeResidue,
     /// No convergence within [`KltConfig::max_iterations`] at the finest level.
     NotConverged,
+    /// Moved unlike the other features (set by the replayer, not by the tracker: a
+    /// feature that slipped to a wrong place; `ReplayConfig::max_motion_deviation_px`).
+    Inconsistent,
 }
 
 impl LostReason {
@@ -164,6 +167,7 @@ impl LostReason {
             LostReason::SmallDeterminant => "small_determinant",
             LostReason::LargeResidue => "large_residue",
             LostReason::NotConverged => "not_converged",
+            LostReason::Inconsistent => "inconsistent",
         }
     }
 }
