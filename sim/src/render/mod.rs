@@ -7,9 +7,11 @@
 //! gamma, 8-bit clipping — and a read-back of gray (for the navigator, paper §III) and
 //! RGB (for viewing). GPU resources are made once; a frame only writes uniforms.
 
+mod cull;
 pub mod geometry;
 mod gpu;
 
+use std::ops::Range;
 use std::sync::Arc;
 
 pub use gpu::Gpu;
@@ -246,8 +248,10 @@ pub struct Renderer {
     sensor_bind: wgpu::BindGroup,
 
     static_vertices: wgpu::Buffer,
-    static_count: u32,
-    caster_count: u32,
+    /// The static world in chunks with bounding boxes, for frustum culling: the shadow
+    /// casters, then the flat ground (which the sun's pass leaves out).
+    caster_chunks: Vec<cull::Chunk>,
+    ground_chunks: Vec<cull::Chunk>,
     occluder_vertices: Vec<(wgpu::Buffer, u32)>,
 
     shadow_view: wgpu::TextureView,
@@ -860,8 +864,8 @@ impl Renderer {
             material_bind,
             sensor_buffer,
             sensor_bind,
-            static_count: world.statics.len() as u32,
-            caster_count: world.casters as u32,
+            caster_chunks: cull::chunks(&world.statics, 0..world.casters),
+            ground_chunks: cull::chunks(&world.statics, world.casters..world.statics.len()),
             static_vertices,
             occluder_vertices,
             shadow_view,
@@ -1031,7 +1035,8 @@ impl Renderer {
                 multiview_mask: None,
             });
             pass.set_pipeline(&self.shadow_pipeline);
-            self.draw_geometry(&mut pass, k - 1, (k - 1) as u32 * align as u32, true);
+            let casters = self.visible_ranges(&light_view_proj, true);
+            self.draw_geometry(&mut pass, k - 1, (k - 1) as u32 * align as u32, &casters);
         }
         for s in 0..k {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -1064,16 +1069,17 @@ impl Renderer {
             let blend = k > 1;
             let offset = s as u32 * align as u32;
             pass.set_bind_group(2, &self.material_bind, &[]);
+            let visible = self.visible_ranges(&self.clip_from_world(&poses[s].1), false);
             if blend {
                 pass.set_pipeline(&self.world_depth_pipeline);
-                self.draw_geometry(&mut pass, s, offset, false);
+                self.draw_geometry(&mut pass, s, offset, &visible);
             }
             pass.set_pipeline(if blend {
                 &self.world_blend_pipeline
             } else {
                 &self.world_pipeline
             });
-            self.draw_geometry(&mut pass, s, offset, false);
+            self.draw_geometry(&mut pass, s, offset, &visible);
             // The sky last, at the far plane: the depth test leaves it only the pixels
             // no geometry covered, so it is shaded once per sky pixel.
             pass.set_pipeline(if blend {
@@ -1150,23 +1156,21 @@ impl Renderer {
         GLOBALS_STRIDE.div_ceil(align) * align
     }
 
-    /// Draws the static world and every occluder as they stand in sub-frame `s`.
+    /// Draws the static world (the vertex `ranges` that `visible_ranges` left) and every
+    /// occluder as they stand in sub-frame `s`.
     fn draw_geometry(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
         s: usize,
         globals_offset: u32,
-        casters_only: bool,
+        ranges: &[Range<u32>],
     ) {
         pass.set_bind_group(0, &self.globals_bind, &[globals_offset]);
         pass.set_bind_group(1, &self.model_bind, &[0]);
         pass.set_vertex_buffer(0, self.static_vertices.slice(..));
-        let n = if casters_only {
-            self.caster_count
-        } else {
-            self.static_count
-        };
-        pass.draw(0..n, 0..1);
+        for r in ranges {
+            pass.draw(r.clone(), 0..1);
+        }
         for (o, (buffer, count)) in self.occluder_vertices.iter().enumerate() {
             let slot = 1 + s * self.occluders.len() + o;
             pass.set_bind_group(
@@ -1177,6 +1181,19 @@ impl Renderer {
             pass.set_vertex_buffer(0, buffer.slice(..));
             pass.draw(0..*count, 0..1);
         }
+    }
+
+    /// The static vertex ranges that can show in the view `clip_from_world`: the casters
+    /// only (the sun's pass) or the whole static world.
+    fn visible_ranges(&self, clip_from_world: &Mat4, casters_only: bool) -> Vec<Range<u32>> {
+        let mut ranges = Vec::new();
+        cull::draw_ranges(&self.caster_chunks, clip_from_world, &mut ranges);
+        if !casters_only {
+            let mut ground = Vec::new();
+            cull::draw_ranges(&self.ground_chunks, clip_from_world, &mut ground);
+            ranges.extend(ground);
+        }
+        ranges
     }
 
     /// Orthographic view from the sun over the ground around the camera, snapped to
@@ -1237,17 +1254,18 @@ impl Renderer {
         ]
     }
 
-    fn globals(
-        &self,
-        light: &LightKey,
-        time_s: f64,
-        world_from_camera: &Pose3,
-        light_vp: &Mat4,
-        weight: f32,
-    ) -> Globals {
+    /// Tangents of the perspective render's half fields of view, horizontal and vertical.
+    fn tan_half_fields(&self) -> [f64; 2] {
         let [rw, rh] = self.render_size;
-        let tx = rw as f64 / 2.0 / self.render_focal_px;
-        let ty = rh as f64 / 2.0 / self.render_focal_px;
+        [
+            rw as f64 / 2.0 / self.render_focal_px,
+            rh as f64 / 2.0 / self.render_focal_px,
+        ]
+    }
+
+    /// The perspective render's world-to-clip matrix for a camera at `world_from_camera`.
+    fn clip_from_world(&self, world_from_camera: &Pose3) -> Mat4 {
+        let [tx, ty] = self.tan_half_fields();
         let a = FAR_M / (FAR_M - NEAR_M);
         let b = -FAR_M * NEAR_M / (FAR_M - NEAR_M);
         // Camera frame (x right, y down, z forward) to clip (x right, y up, z 0..1).
@@ -1258,7 +1276,19 @@ impl Renderer {
             [0.0, 0.0, 1.0, 0.0],
         ];
         let view = pose_to_mat(&world_from_camera.inverse());
-        let view_proj = mat_mul(&proj, &view);
+        mat_mul(&proj, &view)
+    }
+
+    fn globals(
+        &self,
+        light: &LightKey,
+        time_s: f64,
+        world_from_camera: &Pose3,
+        light_vp: &Mat4,
+        weight: f32,
+    ) -> Globals {
+        let [tx, ty] = self.tan_half_fields();
+        let view_proj = self.clip_from_world(world_from_camera);
         let sun = light.sun_direction();
         let col = |j: usize, w: f64| {
             let r = &world_from_camera.rotation;
