@@ -1364,7 +1364,8 @@ impl Renderer {
                 c.vignetting as f32,
             ],
             noise: [c.read_noise as f32, c.shot_noise as f32, 0.0, 0.0],
-            seed: [seed[0], seed[1], 0, 0],
+            // The per-frame part of the shader's noise hash (see sensor.wgsl).
+            seed: [pcg(seed[0] ^ pcg(seed[1])), 0, 0, 0],
         }
     }
 
@@ -1415,6 +1416,13 @@ impl Renderer {
         let step = 1.0 - (-dt / ag.time_constant_s).exp();
         self.gain = (self.gain * ratio.powf(step)).clamp(ag.min_gain, ag.max_gain);
     }
+}
+
+/// The PCG hash of sensor.wgsl, bit for bit (wrapping u32 arithmetic as WGSL's).
+fn pcg(v: u32) -> u32 {
+    let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
+    (word >> 22) ^ word
 }
 
 /// Gray from gamma-encoded RGB as a webcam's Y channel is made (Rec. 601 luma, Y′ =

@@ -19,7 +19,8 @@ struct Sensor {
     render: vec4<f32>,
     // x: read noise, y: shot noise.
     noise: vec4<f32>,
-    // x, y: noise seed.
+    // x: the frame's noise seed, already hashed on the CPU (`pcg(seed.x ^ pcg(seed.y))`:
+    // the same for every pixel, so not worth hashing 76,800 times).
     seed: vec4<u32>,
 };
 
@@ -98,12 +99,12 @@ fn fs_sensor(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let r = length((frag.xy - c_out) / c_out) * 0.70710678;
     var lin = sum * (s.render.z * (1.0 - s.render.w * r * r) / f32(SS * SS));
     // Sensor noise per channel: read noise plus shot noise growing with sqrt(signal).
-    if s.noise.x > 0.0 || s.noise.y > 0.0 {
-        let base = pcg(u32(pixel.x) + pcg(u32(pixel.y) + pcg(s.seed.x ^ pcg(s.seed.y))));
-        let sigma = sqrt(s.noise.x * s.noise.x + s.noise.y * s.noise.y * max(lin, vec3<f32>(0.0)));
-        let n = vec3<f32>(gauss(base), gauss(pcg(base ^ 0x68e31da4u)), gauss(pcg(base ^ 0xb5297a4du)));
-        lin = lin + sigma * n;
-    }
+    // Always computed (sigma is 0 for a noiseless camera, which adds exactly 0): on
+    // llvmpipe a branch around this costs more than the noise itself, taken or not.
+    let base = pcg(u32(pixel.x) + pcg(u32(pixel.y) + s.seed.x));
+    let sigma = sqrt(s.noise.x * s.noise.x + s.noise.y * s.noise.y * max(lin, vec3<f32>(0.0)));
+    let n = vec3<f32>(gauss(base), gauss(pcg(base ^ 0x68e31da4u)), gauss(pcg(base ^ 0xb5297a4du)));
+    lin = lin + sigma * n;
     // Limited dynamic range: clip, then the target's sRGB encoding and 8-bit rounding.
     return vec4<f32>(clamp(lin, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
 }
