@@ -1,11 +1,95 @@
 //! The full camera frame in a parking-lot-size world (issue 4 "Must reach"): sun shadow
 //! pass, main pass, lens remap, noise, read-back to 320×240 gray. Run with
 //! `WGPU_BACKEND=vulkan cargo bench -p qualnav-sim --bench render` (or `gl`).
+//!
+//! Besides criterion's wall-clock times it prints, for each case, a profile of 200
+//! frames taken outside the timed loop: the process's CPU time per frame split by
+//! thread (on Mesa's software rasterisers the work is the app thread, lavapipe's queue
+//! thread and the llvmpipe rasteriser threads; wall time on a shared 2-core machine
+//! mostly measures the other processes), and read syscalls per frame, which should be
+//! 0: llvmpipe reloading an evicted shader variant from Mesa's disk cache every frame
+//! (what made lavapipe slow once) shows up there.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use qualnav_scenes::Scene;
 use qualnav_sim::camera::{CameraModel, Pose3};
 use qualnav_sim::render::Renderer;
+
+/// Pose at frame `i`: down the lane at 0.75 m/s, 30 frames per second. With
+/// `jump`, every other frame stands 8 m on, so the sun's shadow map (kept while the
+/// robot stays near the same spot) is redrawn every frame, as it is whenever the sun or
+/// an occluder moves.
+fn pose(i: u64, jump: bool) -> (Pose3, f64) {
+    let t = i as f64 / 30.0;
+    let x = if jump {
+        -25.0 + 8.0 * (i % 2) as f64 + (0.75 * t) % 30.0
+    } else {
+        -25.0 + (0.75 * t) % 45.0
+    };
+    (Pose3::from_ground(x, 0.0, 0.0), t)
+}
+
+/// Per-thread CPU time so far, milliseconds, from `/proc/self/task/*/schedstat`.
+fn thread_cpu_ms() -> Vec<(String, f64)> {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return Vec::new();
+    };
+    tasks
+        .flatten()
+        .map(|t| {
+            let dir = t.path();
+            let name = std::fs::read_to_string(dir.join("comm")).unwrap_or_default();
+            let ns: f64 = std::fs::read_to_string(dir.join("schedstat"))
+                .ok()
+                .and_then(|s| s.split(' ').next().and_then(|v| v.parse().ok()))
+                .unwrap_or(0.0);
+            let id = t.file_name().to_string_lossy().into_owned();
+            (format!("{}:{id}", name.trim()), ns * 1e-6)
+        })
+        .collect()
+}
+
+/// Read syscalls so far (`syscr` of `/proc/self/io`).
+fn read_syscalls() -> f64 {
+    std::fs::read_to_string("/proc/self/io")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("syscr: ").and_then(|v| v.parse().ok()))
+        })
+        .unwrap_or(f64::NAN)
+}
+
+fn cpu_profile(renderer: &mut Renderer, label: &str, start: u64, jump: bool) {
+    const FRAMES: u64 = 200;
+    let (cpu0, reads0) = (thread_cpu_ms(), read_syscalls());
+    let wall = std::time::Instant::now();
+    for i in start..start + FRAMES {
+        let (p, t) = pose(i, jump);
+        renderer.render(&p, t).expect("frame");
+    }
+    let wall_ms = wall.elapsed().as_secs_f64() * 1e3 / FRAMES as f64;
+    let reads = (read_syscalls() - reads0) / FRAMES as f64;
+    let mut total = 0.0;
+    let mut threads = String::new();
+    for (name, ms) in thread_cpu_ms() {
+        let before = cpu0.iter().find(|(n, _)| *n == name).map_or(0.0, |c| c.1);
+        let per_frame = (ms - before) / FRAMES as f64;
+        total += per_frame;
+        if per_frame >= 0.05 {
+            threads += &format!(" {name} {per_frame:.2}");
+        }
+    }
+    eprintln!(
+        "{label}: {FRAMES} frames: CPU {total:.2} ms/frame (by thread:{threads}), \
+         wall {wall_ms:.2} ms/frame, read syscalls {reads:.2}/frame (load {})",
+        std::fs::read_to_string("/proc/loadavg")
+            .unwrap_or_default()
+            .split(' ')
+            .next()
+            .unwrap_or("?")
+    );
+}
 
 fn full_frame(c: &mut Criterion) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/parking_lot.toml");
@@ -23,44 +107,40 @@ fn full_frame(c: &mut Criterion) {
         renderer.textured_objects
     );
     eprintln!(
-        "render bench: adapter {}; {} triangles, {} textured objects, {}x{} webcam, render target {:?}",
+        "render bench: adapter {}; {} triangles, {} textured objects, {}x{} webcam, \
+         supersample {}, render target {:?}, {} logical CPUs",
         renderer.gpu().describe(),
         renderer.triangles,
         renderer.textured_objects,
         camera.width,
         camera.height,
-        renderer.render_size()
+        camera.supersample,
+        renderer.render_size(),
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
     );
     let mut i = 0u64;
     c.bench_function("render/parking_lot_webcam_320x240", |b| {
         b.iter(|| {
-            // Drive down the lane at 0.75 m/s, 30 frames per second.
             i += 1;
-            let t = i as f64 / 30.0;
-            let x = -25.0 + (0.75 * t) % 45.0;
-            let frame = renderer
-                .render(&Pose3::from_ground(x, 0.0, 0.0), t)
-                .expect("frame");
+            let (p, t) = pose(i, false);
+            let frame = renderer.render(&p, t).expect("frame");
             std::hint::black_box(frame.gray.pixels()[0])
         })
     });
-    // The worst case: every frame stands 8 m from the last, so the sun's shadow map
-    // (kept while the robot stays near the same spot) is redrawn every frame, as it is
-    // whenever the sun or an occluder moves.
+    cpu_profile(&mut renderer, "static sun", i + 1, false);
+    i += 1000;
     c.bench_function(
         "render/parking_lot_webcam_320x240_shadow_every_frame",
         |b| {
             b.iter(|| {
                 i += 1;
-                let t = i as f64 / 30.0;
-                let x = -25.0 + 8.0 * (i % 2) as f64 + (0.75 * t) % 30.0;
-                let frame = renderer
-                    .render(&Pose3::from_ground(x, 0.0, 0.0), t)
-                    .expect("frame");
+                let (p, t) = pose(i, true);
+                let frame = renderer.render(&p, t).expect("frame");
                 std::hint::black_box(frame.gray.pixels()[0])
             })
         },
     );
+    cpu_profile(&mut renderer, "shadow every frame", i + 1, true);
 }
 
 criterion_group! {
