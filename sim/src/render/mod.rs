@@ -1038,7 +1038,7 @@ impl Renderer {
             let casters = self.visible_ranges(&light_view_proj, true);
             self.draw_geometry(&mut pass, k - 1, (k - 1) as u32 * align as u32, &casters);
         }
-        for s in 0..k {
+        for (s, (_, pose)) in poses.iter().enumerate() {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("world"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -1069,7 +1069,7 @@ impl Renderer {
             let blend = k > 1;
             let offset = s as u32 * align as u32;
             pass.set_bind_group(2, &self.material_bind, &[]);
-            let visible = self.visible_ranges(&self.clip_from_world(&poses[s].1), false);
+            let visible = self.visible_ranges(&self.clip_from_world(pose), false);
             if blend {
                 pass.set_pipeline(&self.world_depth_pipeline);
                 self.draw_geometry(&mut pass, s, offset, &visible);
