@@ -2,8 +2,9 @@
 //! becomes in simulation. A driver with a joystick follows the trial's waypoints at the
 //! teach forward speed and turn rate, looking at where the robot is (ground truth):
 //! constant speeds, a turn when the heading is off by more than a few degrees, a stop
-//! and a turn in place at sharp corners, and letting go of the stick early enough that
-//! the robot coasts to a stop at the last waypoint. Deliberately not an optimal
+//! and a turn in place at sharp corners, slowing down for bends too tight to take at
+//! speed (and never turning back for a missed waypoint), and letting go of the stick early enough
+//! that the robot coasts to a stop at the last waypoint. Deliberately not an optimal
 //! controller: the navigator must learn the path a person would drive.
 
 use qualnav::drive::Velocity;
@@ -189,10 +190,16 @@ impl SimTeacher {
             }
             TeacherPhase::Driving | TeacherPhase::TurningInPlace => {}
         }
-        // Advance past intermediate waypoints that are reached.
+        // Advance past intermediate waypoints that are reached, or passed: a person who
+        // drives a bend wide (the robot turns on a circle of forward / turn rate) carries
+        // on to the next waypoint rather than turning back for a missed one. Passed
+        // means beyond the line through the waypoint square to the leg leading to it.
         while self.next < last {
             let w = self.path_m[self.next];
-            if (w[0] - x).hypot(w[1] - y) < c.waypoint_radius_m {
+            let from = self.path_m[self.next - 1];
+            let near = (w[0] - x).hypot(w[1] - y) < c.waypoint_radius_m;
+            let passed = (x - w[0]) * (w[0] - from[0]) + (y - w[1]) * (w[1] - from[1]) > 0.0;
+            if near || passed {
                 self.next += 1;
             } else {
                 break;
@@ -250,8 +257,19 @@ impl SimTeacher {
         {
             self.turning = 0.0;
         }
+        // Slow down for a bend too tight to take at speed, as a driver does: the arc
+        // tangent to the heading through the waypoint has radius d / (2 sin |error|);
+        // at the full turn rate the robot stays on it at speed ≤ rate × radius. Without
+        // this the robot runs wide, the error grows past `turn_in_place_deg`, and it
+        // stops to turn in place on every step of a rounded corner.
+        let mut forward_mps = c.forward_mps;
+        if self.turning != 0.0 {
+            let distance_m = dx.hypot(dy);
+            let arc_radius_m = distance_m / (2.0 * error.abs().sin().max(1e-6));
+            forward_mps = forward_mps.min(c.turn_rate_dps.to_radians() * arc_radius_m);
+        }
         Some(Velocity {
-            forward_mps: c.forward_mps,
+            forward_mps,
             turn_rate_dps: self.turning * c.turn_rate_dps,
         })
     }

@@ -20,19 +20,25 @@ fn scene() -> Scene {
     .expect("scene parses")
 }
 
-/// Runs the teacher to the end; also returns every distinct command that reached the
-/// wheels.
-fn teach_with_commands(config: TeacherConfig) -> (Simulation, Vec<(f64, f64)>) {
+/// Runs the teacher along `path` to the end (or 400 s), calling `each_step` after
+/// every simulation step.
+fn teach_path(
+    path: &[[f64; 2]],
+    config: TeacherConfig,
+    base: BaseConfig,
+    mut each_step: impl FnMut(&Simulation),
+) -> Simulation {
+    let start = path[0];
+    let heading = (path[1][1] - start[1]).atan2(path[1][0] - start[0]);
     let world = World::from_scene(
         &scene(),
         &P3atConfig::default(),
-        PATH[0],
-        0.0,
+        start,
+        heading,
         &PhysicsConfig::default(),
     )
     .expect("world builds");
-    let base = BaseConfig::default();
-    let teacher = SimTeacher::new(PATH.to_vec(), config, &base).expect("teacher");
+    let teacher = SimTeacher::new(path.to_vec(), config, &base).expect("teacher");
     let mut sim = Simulation::new(
         world,
         base,
@@ -41,14 +47,23 @@ fn teach_with_commands(config: TeacherConfig) -> (Simulation, Vec<(f64, f64)>) {
     )
     .unwrap();
     sim.set_teacher(teacher);
-    let mut commands: Vec<(f64, f64)> = Vec::new();
     while !sim.teacher_done() && sim.time_s() < 400.0 {
         sim.step();
+        each_step(&sim);
+    }
+    sim
+}
+
+/// Runs the teacher along [`PATH`] to the end; also returns every distinct command that
+/// reached the wheels.
+fn teach_with_commands(config: TeacherConfig) -> (Simulation, Vec<(f64, f64)>) {
+    let mut commands: Vec<(f64, f64)> = Vec::new();
+    let sim = teach_path(&PATH, config, BaseConfig::default(), |sim| {
         let t = sim.base().target();
         if !commands.contains(&(t.forward_mps, t.turn_rate_dps)) {
             commands.push((t.forward_mps, t.turn_rate_dps));
         }
-    }
+    });
     (sim, commands)
 }
 
@@ -140,6 +155,55 @@ fn teacher_at_parking_lot_speeds_also_lands_on_the_waypoint() {
         sim.time_s()
     );
     assert!(miss < 0.05, "ended {miss} m from the last waypoint");
+}
+
+/// A person who cannot make a bend at speed drives it wide and carries on: the teacher
+/// never turns back for a waypoint it has already passed. A 90° bend of radius 5 m in
+/// 22.5° steps at the paper's outdoor teach speeds (0.75 m/s, 6 °/s: a 7.2 m turning
+/// circle) is too tight to hit every waypoint; the robot must still turn through about
+/// 90° in all, not spin back towards a missed waypoint.
+#[test]
+fn teacher_drives_a_bend_tighter_than_its_turning_circle_without_turning_back() {
+    let r = 5.0;
+    let mut path = vec![[-6.0, 0.0], [0.0, 0.0]];
+    for k in 1..=4 {
+        let a = (22.5 * k as f64).to_radians();
+        path.push([r * a.sin(), r * (1.0 - a.cos())]);
+    }
+    path.push([r, r + 8.0]);
+    let base = BaseConfig {
+        max_forward_mps: 0.8,
+        ..BaseConfig::default()
+    };
+    let config = TeacherConfig {
+        forward_mps: 0.75,
+        turn_rate_dps: 6.0,
+        ..TeacherConfig::default()
+    };
+    let mut turned_rad = 0.0;
+    let mut last_yaw: Option<f64> = None;
+    let sim = teach_path(&path, config, base, |sim| {
+        let yaw = sim.ground_truth().world_from_robot.yaw_rad();
+        if let Some(prev) = last_yaw {
+            let d = (yaw - prev + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            turned_rad += d.abs();
+        }
+        last_yaw = Some(yaw);
+    });
+    assert!(sim.teacher_done(), "teacher finished within 400 s");
+    let turned_deg = turned_rad.to_degrees();
+    let end = sim.ground_truth().world_from_robot.translation_m;
+    let miss = (end[0] - r).hypot(end[1] - (r + 8.0));
+    println!(
+        "tight bend: turned {turned_deg:.1}° in all, ended {miss:.3} m from the last waypoint after {:.1} s",
+        sim.time_s()
+    );
+    assert!(
+        turned_deg < 90.0 * 1.4,
+        "turned {turned_deg:.1}° through a 90° bend: it turned back for a waypoint"
+    );
+    assert!(miss < 0.1, "ended {miss} m from the last waypoint");
 }
 
 #[test]
