@@ -42,12 +42,19 @@
 //!   (the last [`MILESTONE_HISTORY_FRAMES`] frames are kept) and tracked forward.
 //!
 //! **Correspondence across segments.** Stored patches are tracked from their first-image
-//! position, shifted by the median image offset (current − milestone, in the frame of
-//! the MSE minimum, where the next segment is acquired) of the features of the segment
-//! just completed: if the robot is yawed or displaced at the milestone, the next
-//! segment's features are displaced the same way. If too few features are found, a
-//! small set of horizontal offsets is searched (a yawed start moves every feature
-//! sideways by the same amount).
+//! position, shifted by the image offset (current − milestone, in the frame of the MSE
+//! minimum, where the next segment is acquired) of the features of the segment just
+//! completed: the median offset of the `acquire_neighbours` of them nearest to the
+//! feature in the taught image (the milestone image of one segment is the first image of
+//! the next), so that near ground features, which move more after a lateral offset,
+//! are predicted apart from distant ones. A patch counts as found at `acquire_min_ncc`.
+//! If too few are found, the *consensus search* (off by default) correlates every patch over a
+//! ±`acquire_scan_x_px` × ±`acquire_scan_y_px` window (normalized cross-correlation is
+//! the gain/bias model of §III-A solved exactly over the patch) and accepts, at the lower
+//! `acquire_consensus_min_ncc`, the matches that lie near the displacement most features
+//! agree on, refined by the gain/bias tracker: fine texture under sensor noise
+//! correlates at 0.5–0.8 at its true place, while chance matches scatter. If still too
+//! few are found, a small set of horizontal offsets is searched.
 //!
 //! **Occlusion** (§III-B). When a large share of the tracked features is lost within a
 //! few frames (default: half of them within 3 frames), or fewer than `min_features`
@@ -129,6 +136,45 @@ pub struct ReplayConfig {
     /// in the simulated ramp trial: +490 px² from one feature that jumped 18 px, against
     /// a median change of −0.6 px²). 0 keeps every tracked feature. Default 6 px.
     pub max_motion_deviation_px: f32,
+    /// When the predicted positions find fewer than `acquire_fraction` of the stored
+    /// features, each stored patch is correlated (NCC over the whole patch, gain- and
+    /// bias-free like §III-A's model) at every integer position within this many pixels
+    /// horizontally of its predicted position, and the features are accepted by the
+    /// consensus of their displacements (see `acquire_consensus_tolerance_px`). A start a
+    /// few centimetres off the taught one moves near features by 10–40 px, past the reach
+    /// of the 7×7 tracking window on fine texture. 0 turns the consensus search off.
+    /// Default 0 (off); 40 px is the measured setting: with it the simulated
+    /// two-cameras-webcam trial (lost at segment 56/89 without it) and the trees trial
+    /// (lost at its first segment) finish, but ramp-down, which finishes without it
+    /// after 49 stops, is lost at segment 32–33 — so it is left to each trial to turn on.
+    pub acquire_scan_x_px: u32,
+    /// Vertical half-range of that search, pixels. Default 10 px.
+    pub acquire_scan_y_px: u32,
+    /// In the consensus search, a feature is accepted at a correlation of at least this
+    /// (instead of `acquire_min_ncc`) when its best match lies within
+    /// `acquire_consensus_tolerance_px` of the displacement most features agree on. Fine,
+    /// noise-like texture (asphalt, a rendered wall) of contrast σ_t seen through sensor
+    /// noise σ_n in both the stored patch and the frame correlates at only about
+    /// σ_t² / (σ_t² + σ_n²) at its true place (0.5–0.8 for a webcam), while a wrong
+    /// place wins the correlation test only by chance — and then lands at a displacement
+    /// unrelated to the others'. Default 0.5.
+    pub acquire_consensus_min_ncc: f32,
+    /// Largest difference, pixels (in x and in y), between a feature's displacement and
+    /// the consensus displacement for it to count as agreeing. Features at other depths
+    /// move by other amounts after a lateral offset; they are left out rather than risk a
+    /// wrong match. Default 5 px.
+    pub acquire_consensus_tolerance_px: f32,
+    /// A segment's features are predicted at their first-image position moved by the
+    /// median offset (current − milestone) of this many of the previous segment's
+    /// features nearest to them in the taught image (the previous segment's milestone
+    /// image is the next one's first image), rather than by the median offset of all of
+    /// them. After a lateral offset near ground features move by tens of pixels more
+    /// than distant ones (seen at the failing simulated parking-lot starts: 40 px apart),
+    /// so one offset for all put half the features out of the search's reach. 0 uses the
+    /// median of all. Default 0; 5 is the measured setting (with the consensus search:
+    /// see `acquire_scan_x_px` for what it changes in the simulated trials; alone it
+    /// left ramp-down 0.74 m off at its end instead of 0.07 m).
+    pub acquire_neighbours: usize,
 }
 
 impl Default for ReplayConfig {
@@ -148,6 +194,11 @@ impl Default for ReplayConfig {
             acquire_search_px: vec![-8.0, 8.0, -16.0, 16.0, -24.0, 24.0],
             min_segment_fraction: 1.0,
             max_motion_deviation_px: 6.0,
+            acquire_scan_x_px: 0,
+            acquire_scan_y_px: 10,
+            acquire_consensus_min_ncc: 0.5,
+            acquire_consensus_tolerance_px: 5.0,
+            acquire_neighbours: 0,
         }
     }
 }
@@ -305,6 +356,10 @@ pub struct Replayer {
     needs_acquire: bool,
     /// Image offset (current − milestone) carried to the next segment's start.
     offset: Point,
+    /// The previous segment's features at its milestone: (milestone position in the
+    /// taught image, offset current − milestone), for the local prediction of
+    /// `acquire_neighbours`.
+    carried: Vec<(Point, Point)>,
     /// Positions of the active features in the frame of the level's minimum.
     at_min: Vec<(usize, Point)>,
     /// Tracked counts of the last frames, for the sudden-loss test.
@@ -371,6 +426,30 @@ impl Replayer {
                 )));
             }
         }
+        if !(config.acquire_consensus_tolerance_px.is_finite()
+            && config.acquire_consensus_tolerance_px >= 0.0)
+        {
+            return Err(ReplayError::Config(format!(
+                "acquire_consensus_tolerance_px must be a non-negative number, got {}",
+                config.acquire_consensus_tolerance_px
+            )));
+        }
+        if !(-1.0..=1.0).contains(&config.acquire_consensus_min_ncc) {
+            return Err(ReplayError::Config(format!(
+                "acquire_consensus_min_ncc must lie in [-1, 1], got {}",
+                config.acquire_consensus_min_ncc
+            )));
+        }
+        for (name, value) in [
+            ("acquire_scan_x_px", config.acquire_scan_x_px),
+            ("acquire_scan_y_px", config.acquire_scan_y_px),
+        ] {
+            if value > MAX_ACQUIRE_SCAN_PX {
+                return Err(ReplayError::Config(format!(
+                    "{name} must be at most {MAX_ACQUIRE_SCAN_PX} px, got {value}"
+                )));
+            }
+        }
         if config.lost_timeout_s.is_nan() || config.lost_timeout_s < 0.0 {
             return Err(ReplayError::Config(format!(
                 "lost_timeout_s must be non-negative, got {}",
@@ -392,6 +471,7 @@ impl Replayer {
             active: Vec::new(),
             needs_acquire: true,
             offset: Point::new(0.0, 0.0),
+            carried: Vec::new(),
             at_min: Vec::new(),
             recent_counts: VecDeque::new(),
             count_before_loss: 0,
@@ -542,7 +622,10 @@ impl Replayer {
         self.last_known = seg
             .features
             .iter()
-            .map(|f| Point::new(f.first.x + self.offset.x, f.first.y + self.offset.y))
+            .map(|f| {
+                let d = self.local_offset(f.first);
+                Point::new(f.first.x + d.x, f.first.y + d.y)
+            })
             .collect();
         self.active.clear();
         self.needs_acquire = true;
@@ -588,29 +671,151 @@ impl Replayer {
         found
     }
 
+    /// A segment's stored features at its start: first tracked from their predicted
+    /// positions and tested at `acquire_min_ncc`; if fewer than `needed` are found, by
+    /// the consensus search ([`Replayer::find_by_consensus`]); if still too few, from
+    /// the predicted positions shifted by each of `acquire_search_px`. Returns the
+    /// largest set found.
+    fn find_at_start(&self, pyramid: &Pyramid, needed: usize) -> Vec<Active> {
+        let mut best = self.find_patches(pyramid, &self.last_known);
+        if best.len() >= needed {
+            return best;
+        }
+        let by_consensus = self.find_by_consensus(pyramid, &best);
+        if by_consensus.len() > best.len() {
+            best = by_consensus;
+        }
+        if best.len() >= needed {
+            return best;
+        }
+        for &dx in &self.config.acquire_search_px {
+            let guesses: Vec<Point> = self
+                .last_known
+                .iter()
+                .map(|p| Point::new(p.x + dx, p.y))
+                .collect();
+            let found = self.find_patches(pyramid, &guesses);
+            if found.len() > best.len() {
+                best = found;
+            }
+            if best.len() >= needed {
+                break;
+            }
+        }
+        best
+    }
+
+    /// The consensus search of `acquire_scan_x_px` (see its docs): every stored patch not
+    /// in `found` is correlated over the window around its predicted position; the
+    /// displacement (match − prediction) on which most features agree — the best matches
+    /// at `acquire_consensus_min_ncc` or better, and the features already `found` — is
+    /// taken as the start's image motion, and each feature whose best match near that
+    /// displacement correlates at `acquire_consensus_min_ncc` or better is accepted
+    /// there, refined by the gain/bias tracker. Returns `found` plus the accepted ones.
+    fn find_by_consensus(&self, pyramid: &Pyramid, found: &[Active]) -> Vec<Active> {
+        let (rx, ry) = (
+            i64::from(self.config.acquire_scan_x_px),
+            i64::from(self.config.acquire_scan_y_px),
+        );
+        if rx == 0 {
+            return found.to_vec();
+        }
+        let image = pyramid.level(0);
+        let sums = WindowSums::new(image);
+        let min_ncc = self.config.acquire_consensus_min_ncc;
+        let tol = self.config.acquire_consensus_tolerance_px;
+        let mut is_found = vec![false; self.patches.len()];
+        // (displacement x, y) of each vote.
+        let mut votes: Vec<(f32, f32)> = Vec::new();
+        for a in found {
+            is_found[a.index] = true;
+            let g = self.last_known[a.index];
+            votes.push((a.current.x - g.x, a.current.y - g.y));
+        }
+        let scans: Vec<Option<Scan>> = self
+            .patches
+            .iter()
+            .enumerate()
+            .map(|(index, patch)| {
+                (!is_found[index]).then(|| {
+                    Scan::new(patch.level(0), image, &sums, self.last_known[index], rx, ry)
+                })
+            })
+            .collect();
+        for (index, scan) in scans.iter().enumerate() {
+            let Some(scan) = scan else { continue };
+            if let Some((p, score)) = scan.best_within(scan.guess, rx as f32, ry as f32)
+                && score >= min_ncc
+            {
+                let g = self.last_known[index];
+                votes.push((p.x - g.x, p.y - g.y));
+            }
+        }
+        // The displacement with the most votes within the tolerance of it.
+        let agreeing = |d: (f32, f32)| -> Vec<(f32, f32)> {
+            votes
+                .iter()
+                .copied()
+                .filter(|v| (v.0 - d.0).abs() <= tol && (v.1 - d.1).abs() <= tol)
+                .collect()
+        };
+        let Some(support) = votes
+            .iter()
+            .map(|&d| agreeing(d))
+            .max_by_key(|s| s.len())
+            .filter(|s| s.len() >= MIN_CONSENSUS_VOTES)
+        else {
+            return found.to_vec();
+        };
+        let (mut sx, mut sy): (Vec<f32>, Vec<f32>) = support.into_iter().unzip();
+        let consensus = Point::new(median(&mut sx), median(&mut sy));
+        let half = (self.route.settings.patch_size / 2) as f32;
+        let center = [Point::new(half, half)];
+        let mut klt = self.config.klt.clone();
+        klt.min_displacement_px = klt
+            .min_displacement_px
+            .min(self.config.acquire_min_displacement_px);
+        klt.max_iterations = klt.max_iterations.max(50);
+        let mut all = found.to_vec();
+        for (index, scan) in scans.iter().enumerate() {
+            let Some(scan) = scan else { continue };
+            let g = self.last_known[index];
+            let expected = Point::new(g.x + consensus.x, g.y + consensus.y);
+            let Some((peak, score)) = scan.best_within(expected, tol, tol) else {
+                continue;
+            };
+            if score < min_ncc {
+                continue;
+            }
+            // Subpixel position: the gain/bias tracker from the correlation peak, kept
+            // only if it stays on the peak (on noisy texture the 7×7 window may wander).
+            let track = track_features(
+                &klt,
+                &self.patches[index],
+                pyramid,
+                &center,
+                Some(std::slice::from_ref(&peak)),
+            );
+            let current = match track.first() {
+                Some(t) if t.status.is_tracked() && t.point.distance(peak) <= 1.0 => t.point,
+                _ => peak,
+            };
+            all.push(Active {
+                index,
+                current,
+                previous_sq_err: None,
+            });
+        }
+        all.sort_by_key(|a| a.index);
+        all
+    }
+
     /// Finds the segment's stored features in `frames[0]` and tracks them through the
     /// rest of `frames` (the last is the current frame).
     fn acquire_at_segment_start(&mut self, frames: &[&Pyramid], time_s: f64) {
         let stored = self.patches.len();
         let needed = self.acquire_threshold(stored);
-        let pyramid = frames[0];
-        let mut best = self.find_patches(pyramid, &self.last_known);
-        if best.len() < needed {
-            for &dx in &self.config.acquire_search_px {
-                let guesses: Vec<Point> = self
-                    .last_known
-                    .iter()
-                    .map(|p| Point::new(p.x + dx, p.y))
-                    .collect();
-                let found = self.find_patches(pyramid, &guesses);
-                if found.len() > best.len() {
-                    best = found;
-                }
-                if best.len() >= needed {
-                    break;
-                }
-            }
-        }
+        let mut best = self.find_at_start(frames[0], needed);
         for pair in frames.windows(2) {
             let points: Vec<Point> = best.iter().map(|a| a.current).collect();
             let tracks = track_features(&self.config.klt, pair[0], pair[1], &points, None);
@@ -663,14 +868,20 @@ impl Replayer {
     }
 
     fn reacquire(&mut self, pyramid: &Pyramid, time_s: f64) {
-        let found = self.find_patches(pyramid, &self.last_known);
         let stored = self.patches.len();
-        let needed = if self.needs_acquire {
-            self.acquire_threshold(stored)
+        let (found, needed) = if self.needs_acquire {
+            let needed = self.acquire_threshold(stored);
+            let strict = self.find_patches(pyramid, &self.last_known);
+            if strict.len() >= needed {
+                (strict, needed)
+            } else {
+                (self.find_by_consensus(pyramid, &strict), needed)
+            }
         } else {
             let by_fraction =
                 (self.config.resume_fraction * self.count_before_loss as f32).ceil() as usize;
-            by_fraction.max(self.config.min_features.min(stored)).max(1)
+            let needed = by_fraction.max(self.config.min_features.min(stored)).max(1);
+            (self.find_patches(pyramid, &self.last_known), needed)
         };
         if found.len() >= needed {
             self.activate(found);
@@ -824,6 +1035,33 @@ impl Replayer {
             dy.push(current.y - m.y);
         }
         self.offset = Point::new(median(&mut dx), median(&mut dy));
+        self.carried = self
+            .at_min
+            .iter()
+            .map(|&(index, current)| {
+                let m = seg.features[index].milestone;
+                (m, Point::new(current.x - m.x, current.y - m.y))
+            })
+            .collect();
+    }
+
+    /// The predicted offset of a feature at `first` in the taught image: the median
+    /// offset of the `acquire_neighbours` carried features nearest to it, or the median
+    /// of all (see the field's docs).
+    fn local_offset(&self, first: Point) -> Point {
+        let k = self.config.acquire_neighbours;
+        if k == 0 || self.carried.len() < k {
+            return self.offset;
+        }
+        let mut by_distance: Vec<(f32, Point)> = self
+            .carried
+            .iter()
+            .map(|&(m, d)| (m.distance(first), d))
+            .collect();
+        by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (mut dx, mut dy): (Vec<f32>, Vec<f32>) =
+            by_distance[..k].iter().map(|(_, d)| (d.x, d.y)).unzip();
+        Point::new(median(&mut dx), median(&mut dy))
     }
 
     fn decision(
@@ -934,6 +1172,191 @@ fn patch_ncc(patch: &FloatImage, image: &FloatImage, at: Point) -> Option<f32> {
         return None;
     }
     Some((cov / (var_p * var_i).sqrt()) as f32)
+}
+
+/// The consensus search accepts nothing unless at least this many features (votes)
+/// agree on the displacement: with fewer there is no majority to tell a chance match by.
+pub const MIN_CONSENSUS_VOTES: usize = 3;
+/// Largest half-range of the consensus search, pixels (a wider one is a configuration
+/// mistake: it would cost seconds per frame and span most of the image).
+pub const MAX_ACQUIRE_SCAN_PX: u32 = 200;
+
+/// Sums of an image and of its square over every rectangle, from integral images
+/// (for the window statistics of [`Scan`]).
+struct WindowSums {
+    width: usize,
+    height: usize,
+    /// (width + 1) × (height + 1), row-major; entry (x, y) sums the pixels above-left.
+    sum: Vec<f64>,
+    sum_sq: Vec<f64>,
+}
+
+impl WindowSums {
+    fn new(image: &FloatImage) -> Self {
+        let (w, h) = (image.width(), image.height());
+        let stride = w + 1;
+        let mut sum = vec![0.0f64; stride * (h + 1)];
+        let mut sum_sq = vec![0.0f64; stride * (h + 1)];
+        for y in 0..h {
+            let (mut row, mut row_sq) = (0.0f64, 0.0f64);
+            for x in 0..w {
+                let v = f64::from(image.data()[y * w + x]);
+                row += v;
+                row_sq += v * v;
+                sum[(y + 1) * stride + x + 1] = sum[y * stride + x + 1] + row;
+                sum_sq[(y + 1) * stride + x + 1] = sum_sq[y * stride + x + 1] + row_sq;
+            }
+        }
+        Self {
+            width: w,
+            height: h,
+            sum,
+            sum_sq,
+        }
+    }
+
+    /// (Σ v, Σ v²) over the `side × side` window with top-left pixel (x0, y0), which
+    /// must lie inside the image.
+    fn window(&self, x0: usize, y0: usize, side: usize) -> (f64, f64) {
+        let stride = self.width + 1;
+        let at = |v: &[f64], x: usize, y: usize| v[y * stride + x];
+        let rect = |v: &[f64]| {
+            at(v, x0 + side, y0 + side) - at(v, x0, y0 + side) - at(v, x0 + side, y0)
+                + at(v, x0, y0)
+        };
+        (rect(&self.sum), rect(&self.sum_sq))
+    }
+}
+
+/// A stored patch's normalized cross-correlation with the image at every integer
+/// position of a window around a predicted position.
+struct Scan {
+    /// The predicted position.
+    guess: Point,
+    /// Integer centre of the window (the rounded prediction).
+    cx: i64,
+    cy: i64,
+    rx: i64,
+    ry: i64,
+    /// NCC per position, row-major over (2ry + 1) × (2rx + 1); NaN where the patch
+    /// window leaves the image or is flat.
+    scores: Vec<f32>,
+}
+
+impl Scan {
+    fn new(
+        patch: &FloatImage,
+        image: &FloatImage,
+        sums: &WindowSums,
+        guess: Point,
+        rx: i64,
+        ry: i64,
+    ) -> Self {
+        let side = patch.width();
+        let half = (side / 2) as i64;
+        let n = (side * patch.height()) as f64;
+        let mean_p = patch.data().iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+        let centred: Vec<f32> = patch.data().iter().map(|&v| v - mean_p as f32).collect();
+        let var_p: f64 = centred.iter().map(|&v| f64::from(v) * f64::from(v)).sum();
+        let (cx, cy) = if guess.x.is_finite() && guess.y.is_finite() {
+            (guess.x.round() as i64, guess.y.round() as i64)
+        } else {
+            (i64::MIN / 4, i64::MIN / 4)
+        };
+        let cols = (2 * rx + 1) as usize;
+        let mut scores = vec![f32::NAN; cols * (2 * ry + 1) as usize];
+        let (w, h) = (image.width() as i64, image.height() as i64);
+        let data = image.data();
+        for dy in -ry..=ry {
+            let y0 = cy + dy - half;
+            if var_p <= 1e-6 || y0 < 0 || y0 + side as i64 > h {
+                continue;
+            }
+            for dx in -rx..=rx {
+                let x0 = cx + dx - half;
+                if x0 < 0 || x0 + side as i64 > w {
+                    continue;
+                }
+                let (x0, y0) = (x0 as usize, y0 as usize);
+                let (s, ss) = sums.window(x0, y0, side);
+                let var_i = ss - s * s / n;
+                if var_i <= 1e-6 {
+                    continue;
+                }
+                // Σ (p − p̄) I = Σ (p − p̄)(I − Ī): the patch side is centred.
+                let mut cov = 0.0f32;
+                for j in 0..patch.height() {
+                    let row = &data[(y0 + j) * sums.width + x0..][..side];
+                    let prow = &centred[j * side..][..side];
+                    cov += row.iter().zip(prow).map(|(a, b)| a * b).sum::<f32>();
+                }
+                let ncc = f64::from(cov) / (var_p * var_i).sqrt();
+                scores[((dy + ry) as usize) * cols + (dx + rx) as usize] = ncc as f32;
+            }
+        }
+        debug_assert_eq!(sums.height, image.height());
+        Self {
+            guess,
+            cx,
+            cy,
+            rx,
+            ry,
+            scores,
+        }
+    }
+
+    fn score(&self, dx: i64, dy: i64) -> Option<f32> {
+        if dx.abs() > self.rx || dy.abs() > self.ry {
+            return None;
+        }
+        let cols = (2 * self.rx + 1) as usize;
+        let v = self.scores[((dy + self.ry) as usize) * cols + (dx + self.rx) as usize];
+        (!v.is_nan()).then_some(v)
+    }
+
+    /// The best-scoring position within ±(tx, ty) pixels of `around`, refined to
+    /// subpixel by a parabola through its neighbours; with its score. `None` when there
+    /// is none or it lies on the border of the scanned window.
+    fn best_within(&self, around: Point, tx: f32, ty: f32) -> Option<(Point, f32)> {
+        let lo_x = ((around.x - tx).ceil() as i64 - self.cx).max(-self.rx);
+        let hi_x = ((around.x + tx).floor() as i64 - self.cx).min(self.rx);
+        let lo_y = ((around.y - ty).ceil() as i64 - self.cy).max(-self.ry);
+        let hi_y = ((around.y + ty).floor() as i64 - self.cy).min(self.ry);
+        let mut best: Option<(i64, i64, f32)> = None;
+        for dy in lo_y..=hi_y {
+            for dx in lo_x..=hi_x {
+                if let Some(v) = self.score(dx, dy)
+                    && best.is_none_or(|b| v > b.2)
+                {
+                    best = Some((dx, dy, v));
+                }
+            }
+        }
+        let (dx, dy, v) = best?;
+        // A best score on the window's border is no peak: the correlation may rise
+        // further outside (a smooth shading gradient does), so it says nothing about
+        // where the patch is.
+        if dx.abs() == self.rx || dy.abs() == self.ry {
+            return None;
+        }
+        let vertex = |a: Option<f32>, b: Option<f32>| match (a, b) {
+            (Some(a), Some(b)) => {
+                let curvature = a + b - 2.0 * v;
+                if curvature < 0.0 {
+                    (0.5 * (a - b) / curvature).clamp(-0.5, 0.5)
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        };
+        let sub_x = vertex(self.score(dx - 1, dy), self.score(dx + 1, dy));
+        let sub_y = vertex(self.score(dx, dy - 1), self.score(dx, dy + 1));
+        Some((
+            Point::new((self.cx + dx) as f32 + sub_x, (self.cy + dy) as f32 + sub_y),
+            v,
+        ))
+    }
 }
 
 /// Frame-to-frame changes of the error level needed before a milestone can be declared
