@@ -5,7 +5,9 @@
 #![allow(dead_code)]
 
 mod frames;
-pub use frames::{forward_frames, texture};
+// Each test binary uses its own subset of the fixtures.
+#[allow(unused_imports)]
+pub use frames::forward_frames;
 
 use std::io::{self, Read, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
