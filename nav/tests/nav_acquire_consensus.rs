@@ -165,76 +165,40 @@ fn consensus() -> ReplayConfig {
     }
 }
 
-/// Webcam-like noise (σ 6 gray levels) on texture of σ ≈ 9: the true matches correlate
-/// at about 0.65, below the strict 0.8, so the old acquisition finds (almost) none even
-/// from a start only a few pixels off.
-#[test]
-fn noisy_fine_texture_is_acquired_below_the_strict_correlation() {
-    let (contrast, noise) = (9.0, 6.0);
-    let route = route_from(&frame(0, 0, contrast, noise, 1));
-    let shift = (5, 2);
+/// Teaches on `frame(0, 0, ..)` (noise seed `seed`), starts the replay at `shift` (seed
+/// `seed + 1`): the old acquisition must find fewer than its 25 % (else the case tests
+/// nothing), the consensus search at least `found_fraction` of the stored features, each
+/// within 1 px of its true place. Returns the old acquisition's outcome.
+fn old_misses_and_consensus_finds(
+    contrast: f64,
+    noise: f64,
+    seed: u64,
+    shift: (i64, i64),
+    found_fraction: f64,
+) -> Outcome {
+    let route = route_from(&frame(0, 0, contrast, noise, seed));
     let old = acquire(
         &route,
-        frame(shift.0, shift.1, contrast, noise, 2),
-        shift,
-        old_acquisition(),
-    );
-    let needed = (0.25 * old.stored as f32).ceil() as usize;
-    assert!(
-        old.tracked < needed && old.state == ReplayState::OccludedStopped,
-        "the old acquisition found {} of {} (needs fewer than {needed} for this test to mean anything)",
-        old.tracked,
-        old.stored
-    );
-    let new = acquire(
-        &route,
-        frame(shift.0, shift.1, contrast, noise, 2),
-        shift,
-        consensus(),
-    );
-    assert_eq!(new.state, ReplayState::Driving);
-    assert!(
-        new.tracked * 2 >= new.stored,
-        "found only {} of {} stored features",
-        new.tracked,
-        new.stored
-    );
-    assert!(
-        new.worst_error_px <= 1.0,
-        "a feature was acquired {} px from its true place",
-        new.worst_error_px
-    );
-}
-
-/// A start 38 px off to the side (and 4 px vertically): beyond the old ±24 px offset
-/// search's reach on fine texture, within the consensus search's ±40 px.
-#[test]
-fn start_shifted_beyond_the_old_offset_search_is_acquired() {
-    let (contrast, noise) = (14.0, 3.0);
-    let route = route_from(&frame(0, 0, contrast, noise, 3));
-    let shift = (-38, 4);
-    let old = acquire(
-        &route,
-        frame(shift.0, shift.1, contrast, noise, 4),
+        frame(shift.0, shift.1, contrast, noise, seed + 1),
         shift,
         old_acquisition(),
     );
     let needed = (0.25 * old.stored as f32).ceil() as usize;
     assert!(
         old.tracked < needed,
-        "the old acquisition found {} of {}",
+        "the old acquisition found {} of {} (needs fewer than {needed} for this test to mean anything)",
         old.tracked,
         old.stored
     );
     let new = acquire(
         &route,
-        frame(shift.0, shift.1, contrast, noise, 4),
+        frame(shift.0, shift.1, contrast, noise, seed + 1),
         shift,
         consensus(),
     );
     assert_eq!(new.state, ReplayState::Driving);
     assert!(
-        new.tracked * 4 >= new.stored * 3,
+        new.tracked as f64 >= found_fraction * new.stored as f64,
         "found only {} of {} stored features",
         new.tracked,
         new.stored
@@ -244,6 +208,23 @@ fn start_shifted_beyond_the_old_offset_search_is_acquired() {
         "a feature was acquired {} px from its true place",
         new.worst_error_px
     );
+    old
+}
+
+/// Webcam-like noise (σ 6 gray levels) on texture of σ ≈ 9: the true matches correlate
+/// at about 0.65, below the strict 0.8, so the old acquisition finds (almost) none even
+/// from a start only a few pixels off, and stops.
+#[test]
+fn noisy_fine_texture_is_acquired_below_the_strict_correlation() {
+    let old = old_misses_and_consensus_finds(9.0, 6.0, 1, (5, 2), 0.5);
+    assert_eq!(old.state, ReplayState::OccludedStopped);
+}
+
+/// A start 38 px off to the side (and 4 px vertically): beyond the old ±24 px offset
+/// search's reach on fine texture, within the consensus search's ±40 px.
+#[test]
+fn start_shifted_beyond_the_old_offset_search_is_acquired() {
+    old_misses_and_consensus_finds(14.0, 3.0, 3, (-38, 4), 0.75);
 }
 
 /// Texture unrelated to the taught one (another place): the consensus search must not
