@@ -12,16 +12,16 @@ use std::ops::ControlFlow;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
-use qualnav::drive::{BodyError, Camera, Frame, ReplayEnd, replay_loop, teach_loop};
-use qualnav::image::GrayImage;
+use qualnav::drive::{ReplayEnd, replay_loop, teach_loop};
 use qualnav::replay::{ReplayState, Replayer};
 use qualnav::teach::Teacher;
 use qualnav_scenes::Scene;
 use qualnav_sim::base::{BaseConfig, OdometryConfig};
-use qualnav_sim::physics::{GroundTruth, P3atConfig, PhysicsConfig, RigidPose, World};
+use qualnav_sim::physics::{GroundTruth, P3atConfig, PhysicsConfig, World};
 use qualnav_sim::render::Renderer;
-use qualnav_sim::seam::{self, FrameSource, SeamConfig, Simulation};
+use qualnav_sim::seam::{self, SeamConfig, Simulation};
 use qualnav_sim::teacher::{SimTeacher, TeacherConfig};
+use qualnav_sim::timing::{TimedCamera, TimedRenderer};
 use serde::Serialize;
 
 use crate::metrics::{ErrorSample, PathMetrics, PoseSample, path_metrics, thin};
@@ -154,34 +154,6 @@ pub struct TrialResult {
     pub errors: Vec<ErrorSample>,
     #[serde(skip)]
     pub decisions: Vec<DecisionRow>,
-}
-
-/// Wall time of the renderer.
-struct TimedRenderer(Renderer, Rc<Cell<Duration>>);
-
-impl FrameSource for TimedRenderer {
-    fn render(
-        &mut self,
-        world_from_robot: &RigidPose,
-        time_s: f64,
-    ) -> Result<GrayImage, BodyError> {
-        let t = Instant::now();
-        let image = FrameSource::render(&mut self.0, world_from_robot, time_s);
-        self.1.set(self.1.get() + t.elapsed());
-        image
-    }
-}
-
-/// Wall time of the camera (physics up to the exposure + rendering).
-struct TimedCamera<C>(C, Rc<Cell<Duration>>);
-
-impl<C: Camera> Camera for TimedCamera<C> {
-    fn next_frame(&mut self) -> Result<Option<Frame>, BodyError> {
-        let t = Instant::now();
-        let frame = self.0.next_frame();
-        self.1.set(self.1.get() + t.elapsed());
-        frame
-    }
 }
 
 fn sample(truth: &GroundTruth) -> PoseSample {

@@ -17,3 +17,4 @@ pub mod physics;
 pub mod render;
 pub mod seam;
 pub mod teacher;
+pub mod timing;

@@ -9,17 +9,17 @@ use std::ops::ControlFlow;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
-use qualnav::drive::{BodyError, Camera, Clock, Frame, ReplayEnd, replay_loop, teach_loop};
-use qualnav::image::GrayImage;
+use qualnav::drive::{Clock, ReplayEnd, replay_loop, teach_loop};
 use qualnav::replay::{ReplayConfig, Replayer};
 use qualnav::teach::{TeachConfig, Teacher};
 use qualnav_scenes::Scene;
 use qualnav_sim::base::{BaseConfig, OdometryConfig};
 use qualnav_sim::camera::CameraModel;
-use qualnav_sim::physics::{P3atConfig, PhysicsConfig, RigidPose, World};
+use qualnav_sim::physics::{P3atConfig, PhysicsConfig, World};
 use qualnav_sim::render::Renderer;
-use qualnav_sim::seam::{self, FrameSource, SeamConfig, Simulation};
+use qualnav_sim::seam::{self, SeamConfig, Simulation};
 use qualnav_sim::teacher::{SimTeacher, TeacherConfig};
+use qualnav_sim::timing::{TimedCamera, TimedRenderer};
 
 /// A small textured room: floor, walls ahead and to the sides, boxes and a poster.
 const ROOM: &str = r#"
@@ -53,34 +53,6 @@ pose = { position_m = [6.0, -1.4, 0.0], yaw_deg = -10.0 }
 size_m = [0.7, 0.7, 1.2]
 material = { texture = "checker", seed = 2 }
 "#;
-
-/// Wall time spent rendering (measurement only: it never enters the simulation).
-struct TimedRenderer(Renderer, Rc<Cell<Duration>>);
-
-impl FrameSource for TimedRenderer {
-    fn render(
-        &mut self,
-        world_from_robot: &RigidPose,
-        time_s: f64,
-    ) -> Result<GrayImage, BodyError> {
-        let t = Instant::now();
-        let image = FrameSource::render(&mut self.0, world_from_robot, time_s);
-        self.1.set(self.1.get() + t.elapsed());
-        image
-    }
-}
-
-/// Wall time spent in the camera (physics up to the exposure + rendering).
-struct TimedCamera<C>(C, Rc<Cell<Duration>>);
-
-impl<C: Camera> Camera for TimedCamera<C> {
-    fn next_frame(&mut self) -> Result<Option<Frame>, BodyError> {
-        let t = Instant::now();
-        let frame = self.0.next_frame();
-        self.1.set(self.1.get() + t.elapsed());
-        frame
-    }
-}
 
 const START: [f64; 2] = [0.0, 0.0];
 /// Teach and replay speeds: the paper's indoor trial (§V-A) teaches at 100 mm/s and,
