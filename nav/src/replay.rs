@@ -637,16 +637,23 @@ impl Replayer {
         self.recent_counts.clear();
     }
 
-    /// Tracks each stored patch of the segment from `guesses` into the frame; returns
-    /// the found ones.
-    fn find_patches(&self, pyramid: &Pyramid, guesses: &[Point]) -> Vec<Active> {
-        let half = (self.route.settings.patch_size / 2) as f32;
-        let center = [Point::new(half, half)];
+    /// The tracker settings for finding stored patches again: a finer stop and more
+    /// iterations than frame-to-frame tracking, since a patch starts further from home.
+    fn acquire_klt(&self) -> KltConfig {
         let mut klt = self.config.klt.clone();
         klt.min_displacement_px = klt
             .min_displacement_px
             .min(self.config.acquire_min_displacement_px);
         klt.max_iterations = klt.max_iterations.max(50);
+        klt
+    }
+
+    /// Tracks each stored patch of the segment from `guesses` into the frame; returns
+    /// the found ones.
+    fn find_patches(&self, pyramid: &Pyramid, guesses: &[Point]) -> Vec<Active> {
+        let half = (self.route.settings.patch_size / 2) as f32;
+        let center = [Point::new(half, half)];
+        let klt = self.acquire_klt();
         let mut found = Vec::new();
         for (index, (patch, guess)) in self.patches.iter().zip(guesses).enumerate() {
             let track = track_features(
@@ -771,11 +778,7 @@ impl Replayer {
         let consensus = Point::new(median(&mut sx), median(&mut sy));
         let half = (self.route.settings.patch_size / 2) as f32;
         let center = [Point::new(half, half)];
-        let mut klt = self.config.klt.clone();
-        klt.min_displacement_px = klt
-            .min_displacement_px
-            .min(self.config.acquire_min_displacement_px);
-        klt.max_iterations = klt.max_iterations.max(50);
+        let klt = self.acquire_klt();
         let mut all = found.to_vec();
         for (index, scan) in scans.iter().enumerate() {
             let Some(scan) = scan else { continue };
