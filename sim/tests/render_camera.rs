@@ -4,6 +4,8 @@
 //! their paths, determinism. Headless: Mesa llvmpipe/lavapipe (WGPU_BACKEND=gl|vulkan),
 //! one device per test binary.
 
+mod common;
+
 use qualnav_scenes::Scene;
 use qualnav_sim::camera::{AutoGain, CameraModel, Lens, Mount, Pose3, srgb_decode, srgb_encode};
 use qualnav_sim::render::{Frame, Renderer};
@@ -49,27 +51,6 @@ fn edge_column(f: &Frame, row: usize) -> f64 {
     panic!("no edge on row {row}: {lin:?}");
 }
 
-/// A white wall 6 m ahead with a black panel 0.5 m in front of it covering everything
-/// left of world y = `edge_y`; lit by ambient light 1 only, so white is exactly 1.
-fn edge_scene(edge_y: f64) -> Scene {
-    scene(&format!(
-        r#"
-        [lighting]
-        sun_intensity = 0
-        ambient_intensity = 1
-        [[billboard]]
-        pose = {{ position_m = [6, 0, -10], yaw_deg = 90 }}
-        size_m = [40, 30]
-        material = {{ texture = "plain" }}
-        [[billboard]]
-        pose = {{ position_m = [5.5, {c}, -10], yaw_deg = 90 }}
-        size_m = [20, 30]
-        material = {{ texture = "plain", tint = [0, 0, 0] }}
-        "#,
-        c = edge_y + 10.0
-    ))
-}
-
 /// Predicted column of the edge point at camera height.
 fn predicted_edge(camera: &CameraModel, edge_y: f64) -> f64 {
     let world_from_camera = Pose3::IDENTITY.compose(&camera.mount.robot_from_camera());
@@ -91,7 +72,7 @@ fn measured_edge(camera: &CameraModel, scene: &Scene) -> f64 {
 #[test]
 fn edge_appears_at_pinhole_column_and_wider_fov_shrinks_it() {
     let edge_y = 0.7;
-    let s = edge_scene(edge_y);
+    let s = scene_of_edge(edge_y);
     let mut offsets = Vec::new();
     for hfov in [60.0, 80.0] {
         let cam = CameraModel {
@@ -118,7 +99,7 @@ fn edge_appears_at_pinhole_column_and_wider_fov_shrinks_it() {
 #[test]
 fn edge_appears_at_distorted_column_with_barrel_lens() {
     let edge_y = 2.6;
-    let s = edge_scene(edge_y);
+    let s = scene_of_edge(edge_y);
     let cam = CameraModel {
         lens: Lens::BrownConrady {
             k1: -0.25,
@@ -421,4 +402,9 @@ fn same_inputs_give_identical_frames() {
     assert_eq!(a, b);
     // And the noise is really there: consecutive frames of a still scene differ.
     assert_ne!(a[2].gray, a[3].gray);
+}
+
+/// The shared wall-and-panel edge scene (`common::edge_scene_toml`).
+fn scene_of_edge(edge_y: f64) -> Scene {
+    scene(&common::edge_scene_toml(edge_y))
 }

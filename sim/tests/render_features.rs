@@ -4,6 +4,8 @@
 //! position the camera model predicts; bad mesh and image files give errors naming the
 //! file. Mesa llvmpipe/lavapipe (WGPU_BACKEND=gl|vulkan), one device per test binary.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use qualnav_scenes::{Scene, SceneError};
@@ -115,27 +117,6 @@ fn edge_at_centre_rows(f: &Frame) -> f64 {
     (crossing(&gray_row(f, h / 2 - 1), 0.5, true) + crossing(&gray_row(f, h / 2), 0.5, true)) / 2.0
 }
 
-/// A white wall 6 m ahead with a black panel 0.5 m in front of it covering everything
-/// left of world y = `edge_y`; ambient light 1 only, so white is exactly full scale.
-fn edge_scene(edge_y: f64) -> Scene {
-    scene(&format!(
-        r#"
-        [lighting]
-        sun_intensity = 0
-        ambient_intensity = 1
-        [[billboard]]
-        pose = {{ position_m = [6, 0, -10], yaw_deg = 90 }}
-        size_m = [40, 30]
-        material = {{ texture = "plain" }}
-        [[billboard]]
-        pose = {{ position_m = [5.5, {c}, -10], yaw_deg = 90 }}
-        size_m = [20, 30]
-        material = {{ texture = "plain", tint = [0, 0, 0] }}
-        "#,
-        c = edge_y + 10.0
-    ))
-}
-
 #[test]
 fn fisheye_edge_lands_where_r_equals_f_theta() {
     // The edge 3.7 m left of the axis at 5.3 m from the camera: about 35° off axis,
@@ -163,7 +144,7 @@ fn fisheye_edge_lands_where_r_equals_f_theta() {
         (predicted - pinhole).abs() > 10.0,
         "fisheye {predicted:.2} vs pinhole {pinhole:.2}: too close to tell apart"
     );
-    let measured = edge_at_centre_rows(&render(&edge_scene(edge_y), &cam, &pose));
+    let measured = edge_at_centre_rows(&render(&scene_of_edge(edge_y), &cam, &pose));
     eprintln!("fisheye edge: measured {measured:.3}, r = fθ {predicted:.3}, pinhole {pinhole:.3}");
     assert!(
         (measured - predicted).abs() < 0.5,
@@ -185,7 +166,7 @@ fn smear(f: &Frame, steps: u32) -> (f64, f64, usize) {
 
 #[test]
 fn motion_blur_smears_an_edge_over_the_turn_during_the_exposure() {
-    let s = edge_scene(0.0);
+    let s = scene_of_edge(0.0);
     let rate_dps = 60.0;
     let frame_dt_s = 1.0 / 15.0;
     let exposure_s = 1.0 / 30.0;
@@ -557,4 +538,9 @@ fn missing_or_corrupt_image_is_an_error_naming_the_file() {
             assert!(e.to_string().contains("corrupt.png"), "{e}");
         }
     }
+}
+
+/// The shared wall-and-panel edge scene (`common::edge_scene_toml`).
+fn scene_of_edge(edge_y: f64) -> Scene {
+    scene(&common::edge_scene_toml(edge_y))
 }
