@@ -737,6 +737,9 @@ impl Worker {
                 // Never resume the old command by itself: the caller must command again.
                 state.desired = Velocity::STOP;
                 state.desired_seq += 1;
+                // Nothing is being sent while the link is down; say so in the same update,
+                // so no observer of a reconnected link sees the old command as current.
+                state.status.commanded = Velocity::STOP;
             }
             self.shared.changed.notify_all();
             info!("reconnecting to the robot (attempt {attempt}/{attempts}) after: {reason}");
@@ -756,6 +759,8 @@ impl Worker {
                     state.status.link = LinkState::Connected;
                     state.status.reconnects += 1;
                     state.status.pose = pose;
+                    drop(state);
+                    self.shared.changed.notify_all();
                     return true;
                 }
                 Err(e) => {
