@@ -4,45 +4,35 @@
 
 mod common;
 
+use std::f64::consts::PI;
 use std::time::Duration;
 
-use common::{Rig, pty_rig, tcp_rig};
+use common::{PATIENCE, Rig, assert_left_safe, pty_rig, tcp_rig};
 use qualnav::drive::{Base, Velocity};
 use qualnav_robot::p3at::packet::{ClientCommand, command};
 use qualnav_robot::p3at::{
-    DriverConfig, EmulatorConfig, EmulatorState, LinkLossPolicy, LinkState, P3at,
+    DriverConfig, EmulatorConfig, EmulatorState, LinkLossPolicy, LinkState, P3at, RobotStatus,
 };
 use qualnav_robot::safety::SpeedCap;
 
-/// The robot is at rest with motors disabled, and the client's last words were the
-/// close sequence: zero velocity, STOP, ENABLE 0, CLOSE.
-fn assert_left_safe(state: &EmulatorState) {
-    assert!(state.stopped(), "robot still moving: {state:?}");
-    assert!(!state.motors_enabled, "motors left enabled");
-    assert!(!state.open, "connection left open");
-    assert!(state.closes >= 1, "no CLOSE received");
-    let last: Vec<&ClientCommand> = state
+/// How many commands of exactly this kind the robot received on `session`.
+fn received_on(state: &EmulatorState, session: u32, cmd: &ClientCommand) -> usize {
+    state
         .commands
         .iter()
-        .rev()
-        .take(2)
-        .map(|c| &c.command)
-        .collect();
-    assert_eq!(last[0], &ClientCommand::new(command::CLOSE));
-    assert_eq!(last[1], &ClientCommand::int(command::ENABLE, 0));
-    // Before disabling, the motion was commanded to zero.
-    let stop_at = state
-        .commands
-        .iter()
-        .rposition(|c| c.command == ClientCommand::new(command::STOP))
-        .expect("STOP sent");
-    let vel0_at = state
-        .commands
-        .iter()
-        .rposition(|c| c.command == ClientCommand::int(command::VEL, 0))
-        .expect("VEL 0 sent");
-    let disable_at = state.commands.len() - 2;
-    assert!(vel0_at < disable_at && stop_at < disable_at);
+        .filter(|c| c.session == session && &c.command == cmd)
+        .count()
+}
+
+/// Waits for the driver to receive a SIP sent after the emulator's state `truth` was
+/// taken, showing the robot at rest. (One session, no SIP lost: the driver's count of
+/// SIPs received equals the emulator's count of SIPs sent.)
+fn status_after(robot: &P3at, truth: &EmulatorState) -> RobotStatus {
+    let (status, rest) = robot.wait_for(PATIENCE, |s| {
+        s.sips > truth.sips_sent && s.sip.as_ref().is_some_and(|sip| !sip.moving)
+    });
+    assert!(rest, "no SIP at rest after {truth:?}: {status:?}");
+    status
 }
 
 fn drive_session(rig: Rig) {
@@ -67,55 +57,51 @@ fn drive_session(rig: Rig) {
         ]
     );
     assert_eq!(s.count(command::SETV), 1);
-    let (status, enabled) = robot.wait_for(Duration::from_secs(2), |s| s.motors_enabled());
+    let (status, enabled) = robot.wait_for(PATIENCE, |s| s.motors_enabled());
     assert!(enabled, "motors never enabled: {status:?}");
 
-    // One command, then silence from the caller for 1.5 s: the driver must keep the
-    // robot's watchdog fed on its own.
+    // One command, then silence from the caller: the driver alone must keep the robot's
+    // watchdog fed. Wait until the robot has received the command 16 times — the
+    // caller's one and 15 re-sends, at least 1.5 s at the 100 ms command period — and
+    // has reached the commanded speed.
     robot
         .set_velocity(Velocity {
             forward_mps: 0.2,
             turn_rate_dps: 0.0,
         })
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
-    let moving = rig.emulator.state();
-    assert!(
-        moving.vel_mmps > 150.0,
-        "not driving: {} mm/s",
-        moving.vel_mmps
-    );
+    let vel200 = ClientCommand::int(command::VEL, 200);
+    let (moving, fed) = rig.emulator.wait_for(PATIENCE, |s| {
+        received_on(s, 1, &vel200) >= 16 && (s.vel_mmps - 200.0).abs() < 1e-6
+    });
+    assert!(fed, "not driving on re-sent commands: {moving:?}");
     assert_eq!(moving.watchdog_trips, 0);
     assert!(
         moving.max_command_gap < Duration::from_millis(500),
         "watchdog starved: gap {:?}",
         moving.max_command_gap
     );
-    let status = robot.status();
+    let (status, measured) =
+        robot.wait_for(PATIENCE, |s| (s.measured.forward_mps - 0.2).abs() < 0.03);
+    assert!(measured, "{:?}", status.measured);
     assert!(status.max_command_gap < Duration::from_millis(500));
-    assert!(
-        (status.measured.forward_mps - 0.2).abs() < 0.03,
-        "{:?}",
-        status.measured
-    );
 
-    // Turn left, then stop, and compare odometry with the emulator's true pose.
+    // Turn left until the heading passes 0.2 rad, then stop, and compare odometry with
+    // the emulator's true pose.
     robot
         .set_velocity(Velocity {
             forward_mps: 0.0,
             turn_rate_dps: 15.0,
         })
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1000));
-    robot.set_velocity(Velocity::STOP).unwrap();
-    let (_, rest) = rig
+    let (turning, turned) = rig
         .emulator
-        .wait_for(Duration::from_secs(3), |s| s.stopped());
-    assert!(rest);
-    let truth = rig.emulator.state();
-    let (status, _) = robot.wait_for(Duration::from_secs(1), |s| {
-        s.sip.as_ref().is_some_and(|sip| !sip.moving)
-    });
+        .wait_for(PATIENCE, |s| s.th_rad > 0.2 && s.th_rad < PI);
+    assert!(turned, "{turning:?}");
+    robot.set_velocity(Velocity::STOP).unwrap();
+    let (truth, rest) = rig.emulator.wait_for(PATIENCE, |s| s.stopped());
+    assert!(rest, "{truth:?}");
+    let status = status_after(&robot, &truth);
     let pose = status.pose;
     assert!(truth.x_mm > 200.0, "drove only {} mm", truth.x_mm);
     assert!(
@@ -123,16 +109,13 @@ fn drive_session(rig: Rig) {
         "{pose:?} vs {truth:?}"
     );
     assert!((pose.y_m * 1000.0 - truth.y_mm).abs() < 2.0);
-    assert!(pose.theta_rad > 0.1, "turned left: {pose:?}");
+    assert!(pose.theta_rad > 0.2, "turned left: {pose:?}");
     assert!((pose.theta_rad - truth.th_rad).abs() < 0.01);
     assert!(status.battery_v().unwrap() > 12.0);
     assert_eq!(status.rejected, 0);
 
     robot.close().unwrap();
-    let (state, _) = rig
-        .emulator
-        .wait_for(Duration::from_secs(2), |s| s.closes >= 1);
-    assert_left_safe(&state);
+    assert_left_safe(&rig.emulator);
 }
 
 #[test]
@@ -147,10 +130,12 @@ fn drives_and_reads_odometry_over_tcp_loopback() {
 
 #[test]
 fn odometry_is_continuous_across_the_15_bit_wrap() {
-    // Start 20 mm short of the wrap (0x8000 × 0.465 mm ≈ 15237 mm) and drive across it.
+    // Start 20 mm short of the wrap (0x8000 × 0.465 mm ≈ 15237 mm) and drive until 60 mm
+    // past it.
     let wrap_mm = 32768.0 * 0.465;
+    let start_mm = wrap_mm - 20.0;
     let rig = tcp_rig(EmulatorConfig {
-        start_pose_mm_rad: (wrap_mm - 20.0, 0.0, 0.0),
+        start_pose_mm_rad: (start_mm, 0.0, 0.0),
         ..EmulatorConfig::default()
     });
     let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
@@ -161,21 +146,21 @@ fn odometry_is_continuous_across_the_15_bit_wrap() {
             turn_rate_dps: 0.0,
         })
         .unwrap();
-    std::thread::sleep(Duration::from_millis(900));
+    let (state, crossed) = rig.emulator.wait_for(PATIENCE, |s| s.x_mm > wrap_mm + 60.0);
+    assert!(crossed, "{state:?}");
     robot.set_velocity(Velocity::STOP).unwrap();
-    rig.emulator
-        .wait_for(Duration::from_secs(3), |s| s.stopped());
-    let truth = rig.emulator.state();
-    let (status, _) = robot.wait_for(Duration::from_secs(1), |s| {
-        s.sip.as_ref().is_some_and(|sip| !sip.moving)
-    });
+    let (truth, rest) = rig.emulator.wait_for(PATIENCE, |s| s.stopped());
+    assert!(rest, "{truth:?}");
+    let status = status_after(&robot, &truth);
     let travelled_mm = (status.pose.x_m - start) * 1000.0;
-    let true_travel_mm = truth.x_mm - (wrap_mm - 20.0);
-    assert!(true_travel_mm > 60.0, "crossed the wrap: {true_travel_mm}");
+    let true_travel_mm = truth.x_mm - start_mm;
+    assert!(true_travel_mm > 80.0, "crossed the wrap: {true_travel_mm}");
     assert!(
         (travelled_mm - true_travel_mm).abs() < 2.0,
         "odometry {travelled_mm} mm vs true {true_travel_mm} mm"
     );
+    robot.close().unwrap();
+    assert_left_safe(&rig.emulator);
 }
 
 #[test]
@@ -183,43 +168,45 @@ fn dropping_the_driver_stops_disables_and_closes() {
     let rig = pty_rig(EmulatorConfig::default());
     {
         let mut robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
-        robot.wait_for(Duration::from_secs(2), |s| s.motors_enabled());
+        let (status, enabled) = robot.wait_for(PATIENCE, |s| s.motors_enabled());
+        assert!(enabled, "{status:?}");
         robot
             .command(Velocity {
                 forward_mps: 0.3,
                 turn_rate_dps: 5.0,
             })
             .unwrap();
-        rig.emulator
-            .wait_for(Duration::from_secs(2), |s| s.vel_mmps > 100.0);
+        let (state, driving) = rig.emulator.wait_for(PATIENCE, |s| s.vel_mmps > 100.0);
+        assert!(driving, "{state:?}");
         // Dropped here while driving.
     }
-    let (state, _) = rig
-        .emulator
-        .wait_for(Duration::from_secs(2), |s| s.closes >= 1);
-    assert_left_safe(&state);
+    assert_left_safe(&rig.emulator);
 }
 
 #[test]
 fn a_panic_in_the_loop_still_leaves_the_robot_safe() {
     let rig = tcp_rig(EmulatorConfig::default());
-    let spec = rig.spec.clone();
-    let outcome = std::panic::catch_unwind(move || {
-        let mut robot = P3at::connect(&spec, DriverConfig::default()).unwrap();
+    let (spec, emulator) = (&rig.spec, &rig.emulator);
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut robot = P3at::connect(spec, DriverConfig::default()).unwrap();
         robot
             .command(Velocity {
                 forward_mps: 0.25,
                 turn_rate_dps: 0.0,
             })
             .unwrap();
-        std::thread::sleep(Duration::from_millis(500));
-        panic!("navigator bug");
-    });
-    assert!(outcome.is_err());
-    let (state, _) = rig
-        .emulator
-        .wait_for(Duration::from_secs(2), |s| s.closes >= 1);
-    assert_left_safe(&state);
+        // The bug strikes while the robot is driving.
+        if emulator.wait_for(PATIENCE, |s| s.vel_mmps > 100.0).1 {
+            panic!("navigator bug");
+        }
+    }));
+    let payload = outcome.expect_err("the loop panicked");
+    assert_eq!(
+        payload.downcast_ref::<&str>(),
+        Some(&"navigator bug"),
+        "it panicked while driving"
+    );
+    assert_left_safe(&rig.emulator);
 }
 
 #[test]
@@ -233,18 +220,32 @@ fn no_command_exceeds_the_speed_cap() {
         ..DriverConfig::default()
     };
     let robot = P3at::connect(&rig.spec, config).unwrap();
-    for v in [
-        Velocity {
-            forward_mps: 3.0,
-            turn_rate_dps: 90.0,
-        },
-        Velocity {
-            forward_mps: -1.0,
-            turn_rate_dps: -40.0,
-        },
+    // Each command far beyond the cap reaches the robot clamped to it, sign kept.
+    for (v, capped_mmps, capped_dps) in [
+        (
+            Velocity {
+                forward_mps: 3.0,
+                turn_rate_dps: 90.0,
+            },
+            250,
+            8,
+        ),
+        (
+            Velocity {
+                forward_mps: -1.0,
+                turn_rate_dps: -40.0,
+            },
+            -250,
+            -8,
+        ),
     ] {
         robot.set_velocity(v).unwrap();
-        std::thread::sleep(Duration::from_millis(250));
+        let vel = ClientCommand::int(command::VEL, capped_mmps);
+        let rvel = ClientCommand::int(command::RVEL, capped_dps);
+        let (state, arrived) = rig.emulator.wait_for(PATIENCE, |s| {
+            received_on(s, 1, &vel) >= 1 && received_on(s, 1, &rvel) >= 1
+        });
+        assert!(arrived, "{v:?} never arrived capped: {state:?}");
     }
     assert!(
         robot
@@ -255,18 +256,9 @@ fn no_command_exceeds_the_speed_cap() {
             .is_err()
     );
     robot.close().unwrap();
-    let state = rig.emulator.state();
-    assert!(
-        state.peak_vel_cmd_mmps <= 250.0,
-        "{}",
-        state.peak_vel_cmd_mmps
-    );
-    assert!(
-        state.peak_rvel_cmd_dps <= 8.0,
-        "{}",
-        state.peak_rvel_cmd_dps
-    );
-    assert!(state.peak_vel_cmd_mmps >= 240.0, "cap applied, not zeroed");
+    let state = assert_left_safe(&rig.emulator);
+    assert_eq!(state.peak_vel_cmd_mmps, 250.0, "cap applied, not exceeded");
+    assert_eq!(state.peak_rvel_cmd_dps, 8.0, "cap applied, not exceeded");
     assert!(
         state
             .commands
@@ -288,11 +280,12 @@ fn corrupt_sips_are_rejected_without_losing_the_link() {
         ..EmulatorConfig::default()
     });
     let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
-    let (status, ok) = robot.wait_for(Duration::from_secs(3), |s| s.sips >= 12);
+    let (status, ok) = robot.wait_for(PATIENCE, |s| s.sips >= 12);
     assert!(ok, "SIPs stopped: {status:?}");
     assert!(status.rejected >= 3, "{status:?}");
     assert_eq!(status.link, LinkState::Connected);
     robot.close().unwrap();
+    assert_left_safe(&rig.emulator);
 }
 
 #[test]
@@ -308,21 +301,15 @@ fn noise_short_and_unknown_packets_are_rejected_without_losing_the_link() {
             turn_rate_dps: 0.0,
         })
         .unwrap();
-    let (status, ok) = robot.wait_for(Duration::from_secs(3), |s| s.sips >= 12);
-    assert!(ok, "SIPs stopped: {status:?}");
+    // Twelve SIPs through the noise, and the motion they report.
+    let (status, ok) = robot.wait_for(PATIENCE, |s| s.sips >= 12 && s.measured.forward_mps > 0.05);
+    assert!(ok, "SIPs stopped or show no motion: {status:?}");
     // Every second SIP came after a truncated SIP and an unknown packet type.
     assert!(status.rejected >= 4, "short SIPs rejected: {status:?}");
     assert!(status.ignored >= 4, "unknown types ignored: {status:?}");
     assert_eq!(status.link, LinkState::Connected);
-    assert!(
-        status.measured.forward_mps > 0.05,
-        "still driving: {status:?}"
-    );
     robot.close().unwrap();
-    let (state, _) = rig
-        .emulator
-        .wait_for(Duration::from_secs(2), |s| s.closes >= 1);
-    assert_left_safe(&state);
+    assert_left_safe(&rig.emulator);
 }
 
 #[test]
@@ -335,21 +322,20 @@ fn link_loss_stops_the_base_and_fails_later_commands() {
             turn_rate_dps: 0.0,
         })
         .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
+    // The cable is pulled while the robot drives.
+    let (state, driving) = rig.emulator.wait_for(PATIENCE, |s| s.vel_mmps > 50.0);
+    assert!(driving, "{state:?}");
     rig.emulator.drop_link();
-    let (status, failed) = robot.wait_for(Duration::from_secs(3), |s| {
-        matches!(s.link, LinkState::Failed(_))
-    });
+    let (status, failed) = robot.wait_for(PATIENCE, |s| matches!(s.link, LinkState::Failed(_)));
     assert!(failed, "{status:?}");
     assert_eq!(status.commanded, Velocity::STOP);
     let err = robot.set_velocity(Velocity::STOP).unwrap_err();
     assert!(err.to_string().contains("lost"), "{err}");
     // Without a client the robot's own watchdog brings it to rest.
-    let (state, rest) = rig
-        .emulator
-        .wait_for(Duration::from_secs(4), |s| s.stopped());
+    let (state, rest) = rig.emulator.wait_for(PATIENCE, |s| s.stopped());
     assert!(rest, "{state:?}");
-    assert!(state.watchdog_trips >= 1);
+    assert!(state.watchdog_trips >= 1, "{state:?}");
+    assert_eq!(state.closes, 0, "no client could have closed it");
     assert!(robot.close().is_err(), "close reports the lost link");
 }
 
@@ -361,36 +347,59 @@ fn link_loss_reconnects_when_asked_to() {
         ..DriverConfig::default()
     };
     let robot = P3at::connect(&rig.spec, config).unwrap();
-    robot
-        .set_velocity(Velocity {
-            forward_mps: 0.1,
-            turn_rate_dps: 0.0,
-        })
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
+    let forward = Velocity {
+        forward_mps: 0.1,
+        turn_rate_dps: 0.0,
+    };
+    let vel100 = ClientCommand::int(command::VEL, 100);
+    robot.set_velocity(forward).unwrap();
+    // The cable is pulled while the robot drives on session 1.
+    let (state, driving) = rig.emulator.wait_for(PATIENCE, |s| s.vel_mmps > 50.0);
+    assert!(driving, "{state:?}");
+    assert!(received_on(&state, 1, &vel100) >= 1);
     rig.emulator.drop_link();
-    let (status, back) = robot.wait_for(Duration::from_secs(6), |s| {
+    let (status, back) = robot.wait_for(PATIENCE, |s| {
         s.reconnects == 1 && s.link == LinkState::Connected
     });
     assert!(back, "{status:?}");
-    // The old command is not resumed by itself.
+    // The old command is not resumed by itself: on the new connection the driver
+    // commands a stop, and the robot comes to rest on session 2.
     assert_eq!(status.commanded, Velocity::STOP);
-    robot
-        .set_velocity(Velocity {
-            forward_mps: 0.1,
-            turn_rate_dps: 0.0,
-        })
-        .unwrap();
-    let (state, driving) = rig
+    let (state, rest) = rig
         .emulator
-        .wait_for(Duration::from_secs(3), |s| s.open && s.vel_mmps > 50.0);
+        .wait_for(PATIENCE, |s| s.sessions == 2 && s.open && s.stopped());
+    assert!(rest, "{state:?}");
+    let session2_vels: Vec<&ClientCommand> = state
+        .commands
+        .iter()
+        .filter(|c| c.session == 2 && c.command.command == command::VEL)
+        .map(|c| &c.command)
+        .collect();
+    assert!(!session2_vels.is_empty(), "{state:?}");
+    assert!(
+        session2_vels
+            .iter()
+            .all(|c| **c == ClientCommand::int(command::VEL, 0)),
+        "the old command was resumed: {session2_vels:?}"
+    );
+
+    // A fresh command drives again: wait for it to arrive on session 2 and move the
+    // robot, which was at rest, so the motion is session 2's own.
+    robot.set_velocity(forward).unwrap();
+    let (state, driving) = rig.emulator.wait_for(PATIENCE, |s| {
+        s.open && received_on(s, 2, &vel100) >= 1 && s.vel_mmps > 50.0
+    });
     assert!(driving, "{state:?}");
     assert_eq!(state.sessions, 2);
+    let resumed = state
+        .commands
+        .iter()
+        .find(|c| c.session == 2 && c.command == vel100)
+        .expect("session 2 commanded motion");
+    assert_eq!(resumed.wheels_mmps, (0.0, 0.0), "started from rest");
     robot.close().unwrap();
-    let (state, _) = rig
-        .emulator
-        .wait_for(Duration::from_secs(2), |s| s.closes >= 1);
-    assert_left_safe(&state);
+    let state = assert_left_safe(&rig.emulator);
+    assert_eq!(state.sessions, 2);
 }
 
 #[test]

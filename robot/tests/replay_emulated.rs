@@ -7,9 +7,10 @@ mod common;
 
 use std::ops::ControlFlow;
 use std::path::Path;
-use std::time::Duration;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
 
-use common::{Rig, forward_frames, tcp_rig, write_frames};
+use common::{PATIENCE, assert_left_safe, forward_frames, tcp_rig, write_frames};
 use qualnav::drive::{Camera, DriveError, Frame, ReplayEnd, Velocity};
 use qualnav::image::GrayImage;
 use qualnav::replay::{ReplayConfig, Replayer};
@@ -18,35 +19,11 @@ use qualnav::teach::{TeachConfig, Teacher};
 use qualnav_robot::WallClock;
 use qualnav_robot::camera::{FrameSaver, Pacing, RecordedCamera};
 use qualnav_robot::p3at::packet::{ClientCommand, command};
-use qualnav_robot::p3at::{DriverConfig, EmulatorConfig, EmulatorState, P3at};
+use qualnav_robot::p3at::{DriverConfig, EmulatorConfig, P3at};
 use qualnav_robot::run::{self, FnCamera, RunError};
 use qualnav_robot::safety::{StopSignal, TimedCamera};
 
 const FPS: f64 = 15.0;
-
-fn assert_left_safe(rig: &Rig) -> EmulatorState {
-    let (state, _) = rig
-        .emulator
-        .wait_for(Duration::from_secs(3), |s| s.closes >= 1 && s.stopped());
-    assert!(state.stopped(), "still moving: {} mm/s", state.vel_mmps);
-    assert!(!state.motors_enabled, "motors left enabled");
-    assert!(!state.open, "connection left open");
-    let last: Vec<&ClientCommand> = state
-        .commands
-        .iter()
-        .rev()
-        .take(2)
-        .map(|c| &c.command)
-        .collect();
-    assert_eq!(
-        last,
-        vec![
-            &ClientCommand::new(command::CLOSE),
-            &ClientCommand::int(command::ENABLE, 0)
-        ]
-    );
-    state
-}
 
 fn recorded(dir: &Path) -> Box<dyn Camera> {
     Box::new(RecordedCamera::open(dir, FPS, 320, 240, Pacing::RealTime(WallClock::new())).unwrap())
@@ -99,12 +76,27 @@ fn teach_route(frames_dir: &Path, saved_dir: &Path) -> Route {
     .unwrap();
     assert_eq!(frames, 36);
     assert_eq!(saver.count(), 36);
-    let state = assert_left_safe(&rig);
-    // 36 frames at 15 fps: the robot drove about 2.4 s at 100 mm/s.
+    let state = assert_left_safe(&rig.emulator);
+    // The robot drove at the teaching speed, 100 mm/s, from the operator's command to
+    // the close: never faster (the distance fits the time between the two, as the
+    // emulator logged them), and for at least the 33 frame intervals the real-time
+    // camera still had to play after the operator's command (at most two frames wait
+    // in the camera's queue): 2.2 s, less 17 mm for the acceleration.
+    assert_eq!(state.peak_vel_cmd_mmps, 100.0);
+    let vel100 = ClientCommand::int(command::VEL, 100);
+    let first_s = state
+        .commands
+        .iter()
+        .find(|c| c.command == vel100)
+        .expect("the operator's command arrived")
+        .at_s;
+    let disabled_s = state.commands[state.commands.len() - 2].at_s;
+    let most_mm = 100.0 * (disabled_s - first_s);
     assert!(
-        state.x_mm > 150.0 && state.x_mm < 300.0,
-        "taught over {} mm",
-        state.x_mm
+        state.x_mm > 150.0 && state.x_mm <= most_mm + 1e-6,
+        "taught over {} mm in {} s",
+        state.x_mm,
+        disabled_s - first_s
     );
     assert!(state.max_command_gap < Duration::from_millis(500));
     route
@@ -154,7 +146,7 @@ fn teach_then_replay_on_the_emulated_robot_follows_the_route() {
     );
     assert_eq!(report.outcome.milestones, segments);
     assert!(driving_frames > 20, "drove in only {driving_frames} frames");
-    let state = assert_left_safe(&rig);
+    let state = assert_left_safe(&rig.emulator);
     // The replay speed (40 mm/s by default, §V-A) reached the robot, which moved.
     assert!(state.peak_vel_cmd_mmps >= 39.0 && state.peak_vel_cmd_mmps <= 41.0);
     assert!(state.x_mm > 40.0, "replayed over {} mm", state.x_mm);
@@ -195,7 +187,7 @@ fn the_robot_is_left_safe_when_the_camera_stream_ends_early() {
     .unwrap();
     assert_eq!(report.outcome.end, ReplayEnd::StreamEnded);
     assert_eq!(report.outcome.frames, 10);
-    let state = assert_left_safe(&rig);
+    let state = assert_left_safe(&rig.emulator);
     assert!(state.peak_vel_cmd_mmps > 0.0, "it had been driving");
 }
 
@@ -207,11 +199,15 @@ fn the_robot_is_left_safe_when_the_camera_fails_or_hangs() {
         let rig = tcp_rig(EmulatorConfig::default());
         let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
         let clip: Vec<GrayImage> = frames[..8].to_vec();
+        // A hung camera blocks in its read until the test lets go of `release`, long
+        // after the watchdog must have given up on it.
+        let (release, hung) = mpsc::channel::<()>();
         let mut camera = TimedCamera::spawn(
             move || {
                 let clock = WallClock::new();
                 let mut i = 0usize;
                 Ok(Box::new(FnCamera(move || {
+                    // 15 fps.
                     std::thread::sleep(Duration::from_millis(66));
                     i += 1;
                     match clip.get(i - 1) {
@@ -220,7 +216,7 @@ fn the_robot_is_left_safe_when_the_camera_fails_or_hangs() {
                             image: image.clone(),
                         })),
                         None if hang => {
-                            std::thread::sleep(Duration::from_secs(3));
+                            let _ = hung.recv();
                             Ok(None)
                         }
                         None => Err("USB camera unplugged".into()),
@@ -251,7 +247,8 @@ fn the_robot_is_left_safe_when_the_camera_fails_or_hangs() {
         } else {
             assert!(text.contains("unplugged"), "{text}");
         }
-        assert_left_safe(&rig);
+        assert_left_safe(&rig.emulator);
+        drop(release);
     }
 }
 
@@ -282,7 +279,7 @@ fn the_robot_is_left_safe_when_the_navigator_is_lost() {
     )
     .unwrap();
     assert_eq!(report.outcome.end, ReplayEnd::Lost);
-    let state = assert_left_safe(&rig);
+    let state = assert_left_safe(&rig.emulator);
     assert_eq!(state.peak_vel_cmd_mmps, 0.0, "never drove blind");
 }
 
@@ -297,21 +294,47 @@ fn ctrl_c_during_replay_stops_and_closes() {
     let mut camera = timed(tmp.path());
     let mut replayer = Replayer::new(route, ReplayConfig::default()).unwrap();
     let stop = StopSignal::new();
+    // Ctrl-C comes from another thread (the signal handler's) while the robot drives:
+    // here at the 10th frame, which waits until the stop is raised, so the run must
+    // end right after it.
+    let (at_frame, ctrl_c) = mpsc::channel::<()>();
+    let (raised, handled) = mpsc::channel::<()>();
     let raiser = {
         let stop = stop.clone();
         std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_millis(800));
-            stop.raise();
+            if ctrl_c.recv().is_ok() {
+                stop.raise();
+                let _ = raised.send(());
+            }
         })
     };
-    let report = run::replay(robot, &mut camera, &mut replayer, &stop, |_, _, _| {
-        ControlFlow::Continue(())
-    })
+    let mut frames = 0;
+    let mut driving_at_ctrl_c = None;
+    let report = run::replay(
+        robot,
+        &mut camera,
+        &mut replayer,
+        &stop,
+        |_, decision, _| {
+            frames += 1;
+            if frames == 10 {
+                driving_at_ctrl_c = Some(decision.velocity.forward_mps);
+                at_frame.send(()).unwrap();
+                handled.recv_timeout(PATIENCE).unwrap();
+            }
+            ControlFlow::Continue(())
+        },
+    )
     .unwrap();
     raiser.join().unwrap();
     assert_eq!(report.outcome.end, ReplayEnd::Aborted);
-    assert!(report.outcome.frames < 30);
-    assert_left_safe(&rig);
+    assert_eq!(report.outcome.frames, 10);
+    assert!(
+        driving_at_ctrl_c.is_some_and(|v| v > 0.0),
+        "{driving_at_ctrl_c:?}"
+    );
+    let state = assert_left_safe(&rig.emulator);
+    assert!(state.peak_vel_cmd_mmps > 0.0, "it had been driving");
 }
 
 #[test]
@@ -324,6 +347,10 @@ fn the_operator_quitting_ends_teaching_and_keeps_the_route() {
     // not fail it, so the route taught so far is kept.
     let stop = StopSignal::new();
     let mut camera = timed_with(tmp.path(), stop.clone());
+    // The operator presses q after 22 frames (about 1.5 s at 15 fps); the 22nd frame
+    // waits until the quit has raised the stop, so teaching ends right after it.
+    const QUIT_AT: usize = 22;
+    let (frame_tx, frame_rx) = mpsc::channel::<usize>();
     let mut frames = 0;
     let route = run::teach(
         robot,
@@ -331,22 +358,35 @@ fn the_operator_quitting_ends_teaching_and_keeps_the_route() {
         Teacher::new(TeachConfig::default()).unwrap(),
         &stop,
         None,
-        |robot, _stop| {
+        move |robot, _stop| {
             robot
                 .set_velocity(Velocity {
                     forward_mps: 0.1,
                     turn_rate_dps: 4.0,
                 })
                 .map_err(|e| e.to_string())?;
-            // The operator presses q after about 1.5 s (22 frames at 15 fps).
-            std::thread::sleep(Duration::from_millis(1500));
-            Ok(())
+            loop {
+                match frame_rx.recv_timeout(PATIENCE) {
+                    Ok(n) if n >= QUIT_AT => return Ok(()),
+                    Ok(_) => {}
+                    Err(e) => return Err(format!("frames stopped: {e}")),
+                }
+            }
         },
-        |_, _, _| frames += 1,
+        |_, _, _| {
+            frames += 1;
+            let _ = frame_tx.send(frames);
+            if frames == QUIT_AT {
+                let deadline = Instant::now() + PATIENCE;
+                while !stop.is_raised() && Instant::now() < deadline {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+            }
+        },
     )
     .unwrap();
-    assert!((15..36).contains(&frames), "{frames} frames");
+    assert_eq!(frames, QUIT_AT, "teaching ended at the quit");
     assert!(!route.segments.is_empty());
-    let state = assert_left_safe(&rig);
+    let state = assert_left_safe(&rig.emulator);
     assert!(state.th_rad > 0.0, "turned left while teaching");
 }

@@ -12,11 +12,67 @@ pub use frames::forward_frames;
 use std::io::{self, Read, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use qualnav::drive::Frame;
 use qualnav::image::GrayImage;
-use qualnav_robot::p3at::{Emulator, EmulatorConfig};
+use qualnav_robot::p3at::packet::{ClientCommand, command};
+use qualnav_robot::p3at::sip::RobotParams;
+use qualnav_robot::p3at::{Emulator, EmulatorConfig, EmulatorState};
 use qualnav_robot::transport::PortSpec;
+
+/// How long a test waits for an event before calling it missing. Tests wait on the
+/// event itself (a condition on the emulator's or the driver's state), never on the
+/// clock, so only a failing run ever waits this long: it is generous enough for a
+/// heavily loaded machine without slowing any passing run.
+pub const PATIENCE: Duration = Duration::from_secs(20);
+
+/// Below this a wheel speed reads 0 in a SIP: the SIP carries wheel speeds as integers
+/// of `vel_conv` (1 mm/s on the P3-AT), rounded. A client that waits for the SIP to show
+/// the wheels at rest, as the driver's close does, can know rest only to this precision.
+pub const SIP_REST_MMPS: f64 = 0.5 * RobotParams::P3AT.vel_conv;
+
+/// The client left the robot safe. Waits (up to [`PATIENCE`]) for the CLOSE and for the
+/// robot to be at rest, then checks: no velocity and none commanded (exactly zero: the
+/// emulator's motion model keeps running after the link closes, so a robot that was
+/// told to stop always gets there), motors disabled, connection closed, and the
+/// client's last words the close sequence — zero velocity and STOP, then ENABLE 0 once
+/// the wheels were at rest as far as the SIPs can show, then CLOSE.
+pub fn assert_left_safe(emulator: &Emulator) -> EmulatorState {
+    let (state, settled) = emulator.wait_for(PATIENCE, |s| s.closes >= 1 && !s.open && s.stopped());
+    assert!(settled, "robot not left closed and at rest: {state:?}");
+    assert!(state.stopped(), "robot still moving: {state:?}");
+    assert!(!state.motors_enabled, "motors left enabled");
+    assert!(!state.open, "connection left open");
+    let n = state.commands.len();
+    assert!(n >= 2, "{state:?}");
+    assert_eq!(
+        state.commands[n - 1].command,
+        ClientCommand::new(command::CLOSE)
+    );
+    let disable = &state.commands[n - 2];
+    assert_eq!(disable.command, ClientCommand::int(command::ENABLE, 0));
+    // Before disabling, the motion was commanded to zero ...
+    let stop_at = state
+        .commands
+        .iter()
+        .rposition(|c| c.command == ClientCommand::new(command::STOP))
+        .expect("STOP sent");
+    let vel0_at = state
+        .commands
+        .iter()
+        .rposition(|c| c.command == ClientCommand::int(command::VEL, 0))
+        .expect("VEL 0 sent");
+    assert!(vel0_at < n - 2 && stop_at < n - 2, "{state:?}");
+    // ... and the robot had come to rest: disabling the motors of a moving robot would
+    // let it coast.
+    let (left, right) = disable.wheels_mmps;
+    assert!(
+        left.abs() < SIP_REST_MMPS && right.abs() < SIP_REST_MMPS,
+        "motors disabled with the wheels at {left} / {right} mm/s"
+    );
+    state
+}
 
 /// The master side of a pty, reading with a short timeout like a serial port.
 pub struct PtyMaster {
