@@ -39,8 +39,14 @@ fn drive_session(rig: Rig) {
     let robot = P3at::connect(&rig.spec, DriverConfig::default()).expect("connect");
     assert_eq!(robot.identity().name, "emulated");
     assert_eq!(robot.identity().subclass, "p3at");
-    // Handshake as the protocol orders it.
-    let s = rig.emulator.state();
+    // Handshake as the protocol orders it. The driver's connect returns on the first
+    // SIP, which the robot sends on OPEN, perhaps before it has read the limits and
+    // ENABLE that followed: wait for those to arrive.
+    let enable = ClientCommand::int(command::ENABLE, 1);
+    let (s, handshake) = rig
+        .emulator
+        .wait_for(PATIENCE, |s| s.commands.iter().any(|c| c.command == enable));
+    assert!(handshake, "{s:?}");
     let order: Vec<u8> = s
         .commands
         .iter()
