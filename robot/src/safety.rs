@@ -263,12 +263,34 @@ mod tests {
         }
     }
 
+    /// One frame, then a read that blocks until the test lets go of the sender.
+    struct Stuck {
+        delivered: bool,
+        hung: mpsc::Receiver<()>,
+    }
+
+    impl Camera for Stuck {
+        fn next_frame(&mut self) -> Result<Option<Frame>, BodyError> {
+            if self.delivered {
+                let _ = self.hung.recv();
+                return Ok(None);
+            }
+            self.delivered = true;
+            Ok(Some(Frame {
+                time_s: 0.0,
+                image: GrayImage::from_fn(4, 4, |_, _| 0),
+            }))
+        }
+    }
+
     #[test]
     fn a_stalled_camera_times_out() {
+        let (release, hung) = mpsc::channel();
         let mut cam = TimedCamera::spawn(
-            || {
-                Ok(Box::new(Slow {
-                    delays_ms: vec![2000, 5],
+            move || {
+                Ok(Box::new(Stuck {
+                    delivered: false,
+                    hung,
                 }) as Box<dyn Camera>)
             },
             Duration::from_secs(1),
@@ -279,6 +301,7 @@ mod tests {
         assert!(cam.next_frame().unwrap().is_some());
         let err = cam.next_frame().unwrap_err().to_string();
         assert!(err.contains("no frame"), "{err}");
+        drop(release);
     }
 
     #[test]

@@ -262,13 +262,19 @@ mod tests {
         let clock = WallClock::new();
         let mut cam =
             RecordedCamera::open(dir.path(), 20.0, 160, 120, Pacing::RealTime(clock)).unwrap();
-        let first = cam.next_frame().unwrap().unwrap();
-        assert_eq!((first.image.width(), first.image.height()), (160, 120));
-        let mut last = first.time_s;
+        // Frame i is never delivered before i/20 s after the first was asked for (a
+        // loaded machine may deliver it later, never earlier).
+        let asked_s = clock.now_s();
+        let mut stamps = Vec::new();
         while let Some(f) = cam.next_frame().unwrap() {
-            assert!(f.time_s - last >= 0.045, "{} after {last}", f.time_s);
-            last = f.time_s;
+            assert_eq!((f.image.width(), f.image.height()), (160, 120));
+            stamps.push(f.time_s);
         }
+        assert_eq!(stamps.len(), 4);
+        for (i, t) in stamps.iter().enumerate() {
+            assert!(*t >= asked_s + i as f64 / 20.0, "frame {i} at {t}");
+        }
+        assert!(stamps.is_sorted(), "{stamps:?}");
     }
 
     #[test]
