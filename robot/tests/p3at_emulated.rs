@@ -81,16 +81,18 @@ fn drive_session(rig: Rig) {
         received_on(s, 1, &vel200) >= 16 && (s.vel_mmps - 200.0).abs() < 1e-6
     });
     assert!(fed, "not driving on re-sent commands: {moving:?}");
-    assert_eq!(moving.watchdog_trips, 0);
-    assert!(
-        moving.max_command_gap < Duration::from_millis(500),
-        "watchdog starved: gap {:?}",
-        moving.max_command_gap
-    );
+    assert_eq!(moving.watchdog_trips, 0, "watchdog starved");
     let (status, measured) =
         robot.wait_for(PATIENCE, |s| (s.measured.forward_mps - 0.2).abs() < 0.03);
     assert!(measured, "{:?}", status.measured);
-    assert!(status.max_command_gap < Duration::from_millis(500));
+    // The feed interval, measured where it is made: between the driver's sends. (The
+    // emulator's arrival gaps also hold its own thread's scheduling delays; on a loaded
+    // machine it can read two commands sent 100 ms apart in one go.)
+    assert!(
+        status.max_command_gap < Duration::from_millis(500),
+        "watchdog feed gap {:?}",
+        status.max_command_gap
+    );
 
     // Turn left until the heading passes 0.2 rad, then stop, and compare odometry with
     // the emulator's true pose.
@@ -406,6 +408,28 @@ fn link_loss_reconnects_when_asked_to() {
     robot.close().unwrap();
     let state = assert_left_safe(&rig.emulator);
     assert_eq!(state.sessions, 2);
+}
+
+#[test]
+fn closing_just_after_a_command_waits_for_the_robot_to_stop() {
+    // SIPs 400 ms apart: when the close comes, the last SIP the driver holds still shows
+    // the robot at rest from before the command, though it is now moving. The close
+    // must wait for SIPs sent after the stop, not trust that one.
+    let rig = tcp_rig(EmulatorConfig {
+        sip_period: Duration::from_millis(400),
+        ..EmulatorConfig::default()
+    });
+    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    robot
+        .set_velocity(Velocity {
+            forward_mps: 0.3,
+            turn_rate_dps: 0.0,
+        })
+        .unwrap();
+    let (state, moving) = rig.emulator.wait_for(PATIENCE, |s| s.vel_mmps > 30.0);
+    assert!(moving, "{state:?}");
+    robot.close().unwrap();
+    assert_left_safe(&rig.emulator);
 }
 
 #[test]

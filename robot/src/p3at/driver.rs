@@ -785,35 +785,54 @@ impl Worker {
         for cmd in &stop_sequence {
             send(self.link()?.as_mut(), cmd)?;
         }
-        {
-            self.shared.lock().status.commanded = Velocity::STOP;
-        }
-        // Wait (feeding the watchdog) for a SIP that says the wheels have stopped, so
-        // disabling the motors does not let a moving robot coast.
-        let speed_mmps = {
-            let state = self.shared.lock();
-            state.status.sip.as_ref().map_or(0.0, |s| {
+        // Wait (feeding the watchdog) until the robot reports its wheels at rest, so
+        // disabling the motors does not let a moving robot coast. Only SIPs the robot
+        // sent after it had the stop count: the SIP in hand may predate the last command
+        // (a robot just speeding up from rest still reads 0), and the first SIP received
+        // after the stop may have been on its way already; the second was sent a SIP
+        // interval later, when the stop had long arrived.
+        let (sips_at_stop, speed_mmps) = {
+            let mut state = self.shared.lock();
+            let p = &self.config.params;
+            let reported_mmps = state.status.sip.as_ref().map_or(0.0, |s| {
                 f64::from(
                     s.left_vel_raw
                         .unsigned_abs()
                         .max(s.right_vel_raw.unsigned_abs()),
-                ) * self.config.params.vel_conv
-            })
+                ) * p.vel_conv
+            });
+            // The fastest wheel of the last command sent: the robot may be on its way to
+            // it faster than the last SIP said.
+            let last = state.status.commanded;
+            let commanded_mmps = last.forward_mps.abs() * 1000.0
+                + last.turn_rate_dps.to_radians().abs() / p.diff_conv;
+            state.status.commanded = Velocity::STOP;
+            (state.status.sips, reported_mmps.max(commanded_mmps))
         };
         let braking = Duration::from_secs_f64(
             (speed_mmps / f64::from(self.config.accel_mmps2.max(1))).min(5.0),
         );
         let deadline = Instant::now() + braking + self.config.stop_wait;
-        while Instant::now() < deadline {
+        loop {
             self.pump()?;
-            let stopped = self
-                .shared
-                .lock()
-                .status
-                .sip
-                .as_ref()
-                .is_some_and(|s| s.left_vel_raw == 0 && s.right_vel_raw == 0);
-            if stopped {
+            let at_rest = {
+                let state = self.shared.lock();
+                state.status.sips >= sips_at_stop + 2
+                    && state
+                        .status
+                        .sip
+                        .as_ref()
+                        .is_some_and(|s| s.left_vel_raw == 0 && s.right_vel_raw == 0)
+            };
+            if at_rest {
+                break;
+            }
+            if Instant::now() >= deadline {
+                warn!(
+                    "the robot did not report its wheels at rest within {:?}; disabling the \
+                     motors anyway",
+                    braking + self.config.stop_wait
+                );
                 break;
             }
             send(self.link()?.as_mut(), &ClientCommand::new(command::PULSE))?;
