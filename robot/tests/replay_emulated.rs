@@ -53,6 +53,7 @@ fn teach_route(frames_dir: &Path, saved_dir: &Path) -> Route {
     let mut saver = FrameSaver::create(saved_dir).unwrap();
     let stop = StopSignal::new();
     let mut frames = 0;
+    let mut feed_gap = Duration::ZERO;
     let route = run::teach(
         robot,
         &mut camera,
@@ -71,7 +72,10 @@ fn teach_route(frames_dir: &Path, saved_dir: &Path) -> Route {
             }
             Ok(())
         },
-        |_, _, _| frames += 1,
+        |_, _, robot| {
+            frames += 1;
+            feed_gap = robot.status().max_command_gap;
+        },
     )
     .unwrap();
     assert_eq!(frames, 36);
@@ -98,7 +102,12 @@ fn teach_route(frames_dir: &Path, saved_dir: &Path) -> Route {
         state.x_mm,
         disabled_s - first_s
     );
-    assert!(state.max_command_gap < Duration::from_millis(500));
+    // The watchdog was fed: the driver's sends came well within 500 ms of each other.
+    assert_eq!(state.watchdog_trips, 0);
+    assert!(
+        feed_gap < Duration::from_millis(500),
+        "feed gap {feed_gap:?}"
+    );
     route
 }
 
