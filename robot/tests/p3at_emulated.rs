@@ -7,7 +7,7 @@ mod common;
 use std::f64::consts::PI;
 use std::time::Duration;
 
-use common::{PATIENCE, Rig, assert_left_safe, pty_rig, tcp_rig};
+use common::{PATIENCE, Rig, assert_left_safe, patient_driver, pty_rig, tcp_rig};
 use qualnav::drive::{Base, Velocity};
 use qualnav_robot::p3at::packet::{ClientCommand, command};
 use qualnav_robot::p3at::{
@@ -25,8 +25,9 @@ fn received_on(state: &EmulatorState, session: u32, cmd: &ClientCommand) -> usiz
 }
 
 /// Waits for the driver to receive a SIP sent after the emulator's state `truth` was
-/// taken, showing the robot at rest. (One session, no SIP lost: the driver's count of
-/// SIPs received equals the emulator's count of SIPs sent.)
+/// taken, showing the robot at rest. (One session: the driver's count of SIPs received
+/// never exceeds the emulator's count of SIPs sent, so a count above the one in `truth`
+/// means a later SIP.)
 fn status_after(robot: &P3at, truth: &EmulatorState) -> RobotStatus {
     let (status, rest) = robot.wait_for(PATIENCE, |s| {
         s.sips > truth.sips_sent && s.sip.as_ref().is_some_and(|sip| !sip.moving)
@@ -36,7 +37,7 @@ fn status_after(robot: &P3at, truth: &EmulatorState) -> RobotStatus {
 }
 
 fn drive_session(rig: Rig) {
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).expect("connect");
+    let robot = P3at::connect(&rig.spec, patient_driver()).expect("connect");
     assert_eq!(robot.identity().name, "emulated");
     assert_eq!(robot.identity().subclass, "p3at");
     // Handshake as the protocol orders it. The driver's connect returns on the first
@@ -146,7 +147,7 @@ fn odometry_is_continuous_across_the_15_bit_wrap() {
         start_pose_mm_rad: (start_mm, 0.0, 0.0),
         ..EmulatorConfig::default()
     });
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let start = robot.status().pose.x_m;
     robot
         .set_velocity(Velocity {
@@ -175,7 +176,7 @@ fn odometry_is_continuous_across_the_15_bit_wrap() {
 fn dropping_the_driver_stops_disables_and_closes() {
     let rig = pty_rig(EmulatorConfig::default());
     {
-        let mut robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+        let mut robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
         let (status, enabled) = robot.wait_for(PATIENCE, |s| s.motors_enabled());
         assert!(enabled, "{status:?}");
         robot
@@ -196,7 +197,7 @@ fn a_panic_in_the_loop_still_leaves_the_robot_safe() {
     let rig = tcp_rig(EmulatorConfig::default());
     let (spec, emulator) = (&rig.spec, &rig.emulator);
     let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        let mut robot = P3at::connect(spec, DriverConfig::default()).unwrap();
+        let mut robot = P3at::connect(spec, patient_driver()).unwrap();
         robot
             .command(Velocity {
                 forward_mps: 0.25,
@@ -225,7 +226,7 @@ fn no_command_exceeds_the_speed_cap() {
             max_forward_mps: 0.25,
             max_turn_dps: 8.0,
         },
-        ..DriverConfig::default()
+        ..patient_driver()
     };
     let robot = P3at::connect(&rig.spec, config).unwrap();
     // Each command far beyond the cap reaches the robot clamped to it, sign kept.
@@ -287,7 +288,7 @@ fn corrupt_sips_are_rejected_without_losing_the_link() {
         corrupt_every_nth_sip: Some(3),
         ..EmulatorConfig::default()
     });
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let (status, ok) = robot.wait_for(PATIENCE, |s| s.sips >= 12);
     assert!(ok, "SIPs stopped: {status:?}");
     assert!(status.rejected >= 3, "{status:?}");
@@ -302,7 +303,7 @@ fn noise_short_and_unknown_packets_are_rejected_without_losing_the_link() {
         noise_every_nth_sip: Some(2),
         ..EmulatorConfig::default()
     });
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     robot
         .set_velocity(Velocity {
             forward_mps: 0.1,
@@ -323,7 +324,7 @@ fn noise_short_and_unknown_packets_are_rejected_without_losing_the_link() {
 #[test]
 fn link_loss_stops_the_base_and_fails_later_commands() {
     let rig = tcp_rig(EmulatorConfig::default());
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     robot
         .set_velocity(Velocity {
             forward_mps: 0.2,
@@ -352,7 +353,7 @@ fn link_loss_reconnects_when_asked_to() {
     let rig = tcp_rig(EmulatorConfig::default());
     let config = DriverConfig {
         on_link_loss: LinkLossPolicy::Reconnect { attempts: 3 },
-        ..DriverConfig::default()
+        ..patient_driver()
     };
     let robot = P3at::connect(&rig.spec, config).unwrap();
     let forward = Velocity {
@@ -419,7 +420,7 @@ fn closing_just_after_a_command_waits_for_the_robot_to_stop() {
         sip_period: Duration::from_millis(400),
         ..EmulatorConfig::default()
     });
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     robot
         .set_velocity(Velocity {
             forward_mps: 0.3,

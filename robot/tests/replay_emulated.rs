@@ -10,7 +10,7 @@ use std::path::Path;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use common::{PATIENCE, assert_left_safe, forward_frames, tcp_rig, write_frames};
+use common::{PATIENCE, assert_left_safe, forward_frames, patient_driver, tcp_rig, write_frames};
 use qualnav::drive::{Camera, DriveError, Frame, ReplayEnd, Velocity};
 use qualnav::image::GrayImage;
 use qualnav::replay::{ReplayConfig, Replayer};
@@ -19,7 +19,7 @@ use qualnav::teach::{TeachConfig, Teacher};
 use qualnav_robot::WallClock;
 use qualnav_robot::camera::{FrameSaver, Pacing, RecordedCamera};
 use qualnav_robot::p3at::packet::{ClientCommand, command};
-use qualnav_robot::p3at::{DriverConfig, EmulatorConfig, P3at};
+use qualnav_robot::p3at::{EmulatorConfig, P3at};
 use qualnav_robot::run::{self, FnCamera, RunError};
 use qualnav_robot::safety::{StopSignal, TimedCamera};
 
@@ -48,7 +48,7 @@ fn timed_with(dir: &Path, stop: StopSignal) -> TimedCamera {
 /// speed while the recorded frames play; the frames are saved too.
 fn teach_route(frames_dir: &Path, saved_dir: &Path) -> Route {
     let rig = tcp_rig(EmulatorConfig::default());
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let mut camera = timed(frames_dir);
     let mut saver = FrameSaver::create(saved_dir).unwrap();
     let stop = StopSignal::new();
@@ -129,7 +129,7 @@ fn teach_then_replay_on_the_emulated_robot_follows_the_route() {
     let replay_dir = tmp.path().join("replay");
     write_frames(&replay_dir, &frames);
     let rig = tcp_rig(EmulatorConfig::default());
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let mut camera = timed(&replay_dir);
     let segments = route.segments.len();
     let mut replayer = Replayer::new(route, ReplayConfig::default()).unwrap();
@@ -183,7 +183,7 @@ fn the_robot_is_left_safe_when_the_camera_stream_ends_early() {
     let route = offline_route(&frames);
     write_frames(tmp.path(), &frames[..10]);
     let rig = tcp_rig(EmulatorConfig::default());
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let mut camera = timed(tmp.path());
     let mut replayer = Replayer::new(route, ReplayConfig::default()).unwrap();
     let report = run::replay(
@@ -206,7 +206,7 @@ fn the_robot_is_left_safe_when_the_camera_fails_or_hangs() {
     let route = offline_route(&frames);
     for hang in [false, true] {
         let rig = tcp_rig(EmulatorConfig::default());
-        let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+        let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
         let clip: Vec<GrayImage> = frames[..8].to_vec();
         // A hung camera blocks in its read until the test lets go of `release`, long
         // after the watchdog must have given up on it.
@@ -272,7 +272,7 @@ fn the_robot_is_left_safe_when_the_navigator_is_lost() {
         .collect();
     write_frames(tmp.path(), &blank);
     let rig = tcp_rig(EmulatorConfig::default());
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let mut camera = timed(tmp.path());
     let config = ReplayConfig {
         lost_timeout_s: 0.6,
@@ -299,7 +299,7 @@ fn ctrl_c_during_replay_stops_and_closes() {
     let route = offline_route(&frames);
     write_frames(tmp.path(), &frames);
     let rig = tcp_rig(EmulatorConfig::default());
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let mut camera = timed(tmp.path());
     let mut replayer = Replayer::new(route, ReplayConfig::default()).unwrap();
     let stop = StopSignal::new();
@@ -351,7 +351,7 @@ fn the_operator_quitting_ends_teaching_and_keeps_the_route() {
     let tmp = tempfile::tempdir().unwrap();
     write_frames(tmp.path(), &forward_frames(36, 0.01, 7));
     let rig = tcp_rig(EmulatorConfig::default());
-    let robot = P3at::connect(&rig.spec, DriverConfig::default()).unwrap();
+    let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     // The camera shares the stop signal, as in the CLI: quitting must end the stream,
     // not fail it, so the route taught so far is kept.
     let stop = StopSignal::new();

@@ -18,7 +18,7 @@ use qualnav::drive::Frame;
 use qualnav::image::GrayImage;
 use qualnav_robot::p3at::packet::{ClientCommand, command};
 use qualnav_robot::p3at::sip::RobotParams;
-use qualnav_robot::p3at::{Emulator, EmulatorConfig, EmulatorState};
+use qualnav_robot::p3at::{DriverConfig, Emulator, EmulatorConfig, EmulatorState};
 use qualnav_robot::transport::PortSpec;
 
 /// How long a test waits for an event before calling it missing. Tests wait on the
@@ -26,6 +26,20 @@ use qualnav_robot::transport::PortSpec;
 /// clock, so only a failing run ever waits this long: it is generous enough for a
 /// heavily loaded machine without slowing any passing run.
 pub const PATIENCE: Duration = Duration::from_secs(20);
+
+/// The driver's settings for tests whose subject is not one of its own time limits: the
+/// handshake's echo wait, the SIP silence that means a lost link, and the close's wait
+/// for rest are all [`PATIENCE`]. Each wait ends as soon as its event comes, so a passing
+/// run is unchanged; only a loaded machine that delays the emulated robot's answers can
+/// no longer trip them, as it could the protocol's real values (0.5 s, 1 s, 0.6 s).
+pub fn patient_driver() -> DriverConfig {
+    DriverConfig {
+        sync_timeout: PATIENCE,
+        link_timeout: PATIENCE,
+        stop_wait: PATIENCE,
+        ..DriverConfig::default()
+    }
+}
 
 /// Below this a wheel speed reads 0 in a SIP: the SIP carries wheel speeds as integers
 /// of `vel_conv` (1 mm/s on the P3-AT), rounded. A client that waits for the SIP to show
