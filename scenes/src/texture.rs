@@ -110,8 +110,10 @@ fn unit(x: i64, y: i64, seed: u64) -> f64 {
     hash(x, y, seed) as f64 / u32::MAX as f64
 }
 
-/// Tileable value noise with `period` lattice cells across the unit square, 0..1.
-fn value_noise(u: f64, v: f64, period: i64, seed: u64) -> f64 {
+/// Tileable value noise with `period` lattice cells across the unit square, 0..1
+/// (smoothstep-interpolated hashes of the lattice corners; the renderer bakes its cloud
+/// field from it too).
+pub fn value_noise(u: f64, v: f64, period: i64, seed: u64) -> f64 {
     let (x, y) = (u * period as f64, v * period as f64);
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = (x - x0, y - y0);

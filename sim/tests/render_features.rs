@@ -1,6 +1,6 @@
 //! The renderer's remaining features against their models (issue 4): the equidistant
 //! fisheye lens, motion blur from a turning camera, heightfield ground, OBJ triangle
-//! meshes and image (PNG) textures, each rendered headless and measured against the
+//! meshes and image (PNG) textures, cloud shadows, each rendered headless and measured against the
 //! position the camera model predicts; bad mesh and image files give errors naming the
 //! file. Mesa llvmpipe/lavapipe (WGPU_BACKEND=gl|vulkan), one device per test binary.
 
@@ -149,6 +149,106 @@ fn fisheye_edge_lands_where_r_equals_f_theta() {
     assert!(
         (measured - predicted).abs() < 0.5,
         "edge at {measured:.3}, fisheye model predicts {predicted:.3} (pinhole {pinhole:.3})"
+    );
+}
+
+/// Cloud shadows on plain white ground seen straight down from 20 m: the shaded parts
+/// receive `1 - darkness` of the sun (ambient unchanged), and the pattern drifts with the
+/// wind: 3 s at 2 m/s later it stands 6 m further along +x, i.e. 6 m × f / 20 m pixels up
+/// the image (the camera's top edge faces +x), and not sideways.
+#[test]
+fn cloud_shadows_darken_by_their_darkness_and_drift_with_the_wind() {
+    let (sun, ambient, darkness, elevation_deg) = (0.5, 0.2, 0.6, 60.0f64);
+    let s = scene(&format!(
+        r#"
+        [lighting]
+        sun_elevation_deg = {elevation_deg}
+        sun_intensity = {sun}
+        ambient_intensity = {ambient}
+        [lighting.clouds]
+        cover = 0.5
+        scale_m = 8
+        velocity_mps = [2, 0]
+        darkness = {darkness}
+        seed = 5
+        [[plane]]
+        center_m = [0, 0]
+        size_m = [400, 400]
+        material = {{ texture = "plain" }}
+        "#
+    ));
+    let cam = CameraModel {
+        mount: Mount {
+            forward_m: 0.0,
+            left_m: 0.0,
+            height_m: 20.0,
+            pitch_down_deg: 90.0,
+        },
+        ..exact_camera(60.0)
+    };
+    let mut r = Renderer::new(&s, &cam).unwrap();
+    let a = r.render(&Pose3::IDENTITY, 0.0).unwrap();
+    let b = r.render(&Pose3::IDENTITY, 3.0).unwrap();
+    let (w, h) = (a.gray.width(), a.gray.height());
+    let lin = |f: &Frame, x: usize, y: usize| linear(f.gray.get(x, y).unwrap());
+
+    // Darkness: the brightest and darkest ground against the lighting model.
+    let mut values: Vec<f64> = (0..w * h).map(|i| lin(&a, i % w, i / w)).collect();
+    values.sort_by(f64::total_cmp);
+    let (shaded, lit) = (values[values.len() / 50], values[values.len() * 49 / 50]);
+    let direct = sun * elevation_deg.to_radians().sin();
+    let lit_model = ambient + direct;
+    let shaded_model = ambient + direct * (1.0 - darkness);
+    eprintln!(
+        "clouds: lit {lit:.4} (model {lit_model:.4}), shaded {shaded:.4} (model {shaded_model:.4})"
+    );
+    assert!(
+        (lit - lit_model).abs() < 0.02 * lit_model,
+        "lit ground {lit:.4} vs {lit_model:.4}"
+    );
+    assert!(
+        (shaded - shaded_model).abs() < 0.03 * shaded_model,
+        "cloud-shaded ground {shaded:.4} vs {shaded_model:.4}"
+    );
+
+    // Drift: the shift (dx, dy) with b(x, y) = a(x + dx, y + dy) that fits best; dy > 0
+    // means the pattern moved up the image.
+    let predicted_px = 6.0 * cam.focal_px() / 20.0;
+    let mismatch = |dx: i64, dy: i64| {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let (x0, y0) = (x + dx, y + dy);
+                if x0 >= 0 && y0 >= 0 && (x0 as usize) < w && (y0 as usize) < h {
+                    sum +=
+                        (lin(&b, x as usize, y as usize) - lin(&a, x0 as usize, y0 as usize)).abs();
+                    n += 1;
+                }
+            }
+        }
+        sum / n as f64
+    };
+    let mut best = (f64::INFINITY, 0, 0);
+    for dy in -110..=110 {
+        for dx in (-6..=6).step_by(2) {
+            let m = mismatch(dx, dy);
+            if m < best.0 {
+                best = (m, dx, dy);
+            }
+        }
+    }
+    let (m, dx, dy) = best;
+    eprintln!(
+        "clouds: drift {dy} rows, {dx} columns (predicted {predicted_px:.1} rows), mismatch {m:.4} vs {:.4} unshifted",
+        mismatch(0, 0)
+    );
+    assert!(
+        (dy as f64 - predicted_px).abs() <= 2.0 && dx == 0,
+        "pattern moved {dy} rows up, {dx} columns; the wind predicts {predicted_px:.1} rows up"
+    );
+    assert!(
+        m < 0.2 * mismatch(0, 0),
+        "shifted frames still differ: {m:.4}"
     );
 }
 

@@ -69,6 +69,11 @@ const SHADOW_HALF_M: f64 = 30.0;
 const SHADOW_STEP_M: f64 = 64.0 * 2.0 * SHADOW_HALF_M / SHADOW_SIZE as f64;
 /// Depth range of the sun's orthographic view, metres.
 const SHADOW_DEPTH_M: f64 = 400.0;
+/// The cloud field is baked once into a tileable texture `CLOUD_PERIOD_CELLS` cloud
+/// sizes across, `CLOUD_TEXELS` texels a side (0.6 m a texel for 40 m clouds: finer
+/// than the soft edge of a cloud shadow, so bilinear filtering keeps its shape).
+const CLOUD_PERIOD_CELLS: f64 = 8.0;
+const CLOUD_TEXELS: u32 = 512;
 const NEAR_M: f64 = 0.05;
 const FAR_M: f64 = 1000.0;
 /// The perspective render holds exposed radiance (gain applied), clipped at 1 like the
@@ -367,6 +372,16 @@ impl Renderer {
                     binding: 3,
                     visibility: fs,
                     ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 4,
+                    visibility: fs,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
                     count: None,
                 },
             ],
@@ -698,6 +713,41 @@ impl Renderer {
             ..Default::default()
         });
 
+        let cloud = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("cloud cover"),
+            size: wgpu::Extent3d {
+                width: CLOUD_TEXELS,
+                height: CLOUD_TEXELS,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::R8Unorm,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &cloud,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            &cloud_cover_texels(scene.lighting.clouds.as_ref()),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(CLOUD_TEXELS),
+                rows_per_image: Some(CLOUD_TEXELS),
+            },
+            wgpu::Extent3d {
+                width: CLOUD_TEXELS,
+                height: CLOUD_TEXELS,
+                depth_or_array_layers: 1,
+            },
+        );
+        let cloud_view = cloud.create_view(&Default::default());
+
         let target = |label, size: [u32; 2], format, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -769,6 +819,10 @@ impl Renderer {
                 wgpu::BindGroupEntry {
                     binding: 3,
                     resource: wgpu::BindingResource::Sampler(&shadow_sampler),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: wgpu::BindingResource::TextureView(&cloud_view),
                 },
             ],
         });
@@ -1294,26 +1348,23 @@ impl Renderer {
             let r = &world_from_camera.rotation;
             [r[0][j] as f32, r[1][j] as f32, r[2][j] as f32, w as f32]
         };
+        // Where the baked cloud field (see `cloud_cover_texels`) lies over the ground
+        // now: it drifts with the wind.
         let (cloud, cloud_offset) = match &self.lighting.clouds {
-            Some(c) => {
-                // The noise field's mean is ~0.5 with spread ~0.15: map cover to a threshold.
-                let threshold = 0.5 + 0.35 * (0.5 - c.cover);
-                let seed_off = (c.seed % 1000) as f32 * 7.31;
-                (
-                    [
-                        threshold as f32,
-                        (1.0 / c.scale_m) as f32,
-                        c.darkness as f32,
-                        1.0,
-                    ],
-                    [
-                        (c.velocity_mps[0] * time_s) as f32,
-                        (c.velocity_mps[1] * time_s) as f32,
-                        seed_off,
-                        seed_off * 0.5,
-                    ],
-                )
-            }
+            Some(c) => (
+                [
+                    0.0,
+                    (1.0 / (c.scale_m * CLOUD_PERIOD_CELLS)) as f32,
+                    c.darkness as f32,
+                    1.0,
+                ],
+                [
+                    (c.velocity_mps[0] * time_s) as f32,
+                    (c.velocity_mps[1] * time_s) as f32,
+                    0.0,
+                    0.0,
+                ],
+            ),
             None => ([0.0; 4], [0.0; 4]),
         };
         let rgb4 = |c: [f32; 3]| [c[0], c[1], c[2], 1.0];
@@ -1441,6 +1492,42 @@ fn gl_safe_layers(layers: u32) -> u32 {
     n
 }
 
+/// The cloud field, one tile of `CLOUD_PERIOD_CELLS` cloud sizes a side: how much of
+/// each point is covered, 0..=255. Three octaves of tileable value noise, thresholded
+/// softly at the level that leaves exactly the scene's `cover` of the tile in shade.
+/// Baked once because llvmpipe shades every ground pixel: one filtered 8-bit lookup
+/// costs a fraction of the twelve lattice hashes per pixel it replaces.
+fn cloud_cover_texels(clouds: Option<&qualnav_scenes::model::Clouds>) -> Vec<u8> {
+    use qualnav_scenes::texture::value_noise;
+    let side = CLOUD_TEXELS as usize;
+    let Some(c) = clouds else {
+        return vec![0; side * side];
+    };
+    let cells = CLOUD_PERIOD_CELLS as i64;
+    let noise: Vec<f64> = (0..side * side)
+        .map(|i| {
+            let u = ((i % side) as f64 + 0.5) / side as f64;
+            let v = ((i / side) as f64 + 0.5) / side as f64;
+            0.5 * value_noise(u, v, cells, c.seed)
+                + 0.3 * value_noise(u, v, 2 * cells, c.seed ^ 0x5bd1)
+                + 0.2 * value_noise(u, v, 4 * cells, c.seed ^ 0x9e37)
+        })
+        .collect();
+    // The level that `cover` of the field lies above.
+    let mut sorted = noise.clone();
+    sorted.sort_by(f64::total_cmp);
+    let at = ((1.0 - c.cover.clamp(0.0, 1.0)) * (sorted.len() - 1) as f64).round() as usize;
+    let threshold = sorted[at];
+    // Soft edges: the shade ramps up over ±0.04 of noise around the level (a few metres).
+    noise
+        .iter()
+        .map(|&n| {
+            let t = ((n - (threshold - 0.04)) / 0.08).clamp(0.0, 1.0);
+            (t * t * (3.0 - 2.0 * t) * 255.0).round() as u8
+        })
+        .collect()
+}
+
 /// Halves an RGBA8 image (2×2 box filter).
 fn downsample(src: &[[u8; 4]], side: usize) -> Vec<[u8; 4]> {
     let half = side / 2;
@@ -1463,6 +1550,51 @@ fn downsample(src: &[[u8; 4]], side: usize) -> Vec<[u8; 4]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn clouds(cover: f64, seed: u64) -> qualnav_scenes::model::Clouds {
+        qualnav_scenes::model::Clouds {
+            cover,
+            scale_m: 40.0,
+            velocity_mps: [1.0, 0.0],
+            darkness: 0.5,
+            seed,
+        }
+    }
+
+    /// The baked field keeps the scene's promise: `cover` is the fraction of the ground
+    /// in cloud shadow (a texel counts when more than half covered), for light and
+    /// heavy cloud and more than one seed; seeds give different fields; no clouds, no
+    /// cover. The tile wraps without a seam: opposite edges differ no more than
+    /// neighbouring texels inside do.
+    #[test]
+    fn baked_cloud_field_covers_the_scenes_fraction_and_tiles() {
+        let side = CLOUD_TEXELS as usize;
+        for seed in [3, 11] {
+            for cover in [0.2, 0.3, 0.5, 0.7] {
+                let t = cloud_cover_texels(Some(&clouds(cover, seed)));
+                let shaded = t.iter().filter(|&&c| c > 127).count() as f64 / t.len() as f64;
+                assert!(
+                    (shaded - cover).abs() < 0.01,
+                    "cover {cover}, seed {seed}: {shaded:.3} of the ground shaded"
+                );
+                let step = |a: u8, b: u8| (a as i32 - b as i32).abs();
+                let inner = (0..side)
+                    .map(|y| step(t[y * side + side / 2], t[y * side + side / 2 + 1]))
+                    .max()
+                    .unwrap();
+                let seam = (0..side)
+                    .map(|y| step(t[y * side + side - 1], t[y * side]))
+                    .max()
+                    .unwrap();
+                assert!(seam <= inner.max(8), "seam step {seam} vs inner {inner}");
+            }
+        }
+        assert_ne!(
+            cloud_cover_texels(Some(&clouds(0.5, 3))),
+            cloud_cover_texels(Some(&clouds(0.5, 11)))
+        );
+        assert!(cloud_cover_texels(None).iter().all(|&c| c == 0));
+    }
 
     /// A kept shadow map must give the very frame a freshly drawn one gives: render a
     /// frame after one far away (map redrawn) and after one in the same shadow step (map

@@ -8,9 +8,9 @@ struct Globals {
     sun: vec4<f32>,
     // x: ambient intensity, y: sky intensity, z: shadow-map texel (uv units), w: sub-frame weight.
     light: vec4<f32>,
-    // x: cloud threshold (1 - cover mapped to noise), y: 1/scale_m, z: darkness, w: 1 if clouds.
+    // y: cloud tiles per metre, z: darkness, w: 1 if clouds.
     cloud: vec4<f32>,
-    // xy: drift offset, metres; zw: seed offset.
+    // xy: drift of the cloud field, metres.
     cloud_offset: vec4<f32>,
     zenith: vec4<f32>,
     horizon: vec4<f32>,
@@ -30,6 +30,8 @@ struct Model {
 @group(2) @binding(1) var albedo_sampler: sampler;
 @group(2) @binding(2) var shadow_map: texture_depth_2d;
 @group(2) @binding(3) var shadow_sampler: sampler_comparison;
+// How much of each ground point a cloud covers: one tile of the drifting field.
+@group(2) @binding(4) var cloud_cover: texture_2d<f32>;
 
 struct VsIn {
     @location(0) position: vec3<f32>,
@@ -41,11 +43,15 @@ struct VsIn {
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
-    @location(0) world: vec3<f32>,
+    // World x, y: where the cloud field is looked up.
+    @location(0) ground: vec2<f32>,
     @location(1) normal: vec3<f32>,
     @location(2) uv: vec2<f32>,
     @location(3) tint: vec3<f32>,
     @location(4) @interpolate(flat) layer: u32,
+    // Position in the sun's clip space: affine in the world position (the sun's view is
+    // orthographic), so interpolating it is exact and saves a matrix per pixel.
+    @location(5) light: vec3<f32>,
 };
 
 @vertex
@@ -59,45 +65,26 @@ fn vs_main(v: VsIn) -> VsOut {
     var o: VsOut;
     let world = m.world_from_model * vec4<f32>(v.position, 1.0);
     o.clip = g.view_proj * world;
-    o.world = world.xyz;
+    o.ground = world.xy;
     o.normal = (m.world_from_model * vec4<f32>(v.normal, 0.0)).xyz;
     o.uv = v.uv;
     o.tint = v.tint;
     o.layer = v.layer;
+    o.light = (g.light_view_proj * world).xyz;
     return o;
 }
 
-fn hash2(p: vec2<f32>) -> f32 {
-    let q = fract(p * vec2<f32>(0.1031, 0.1030));
-    let r = q + dot(q, q.yx + 33.33);
-    return fract((r.x + r.y) * r.x);
-}
-
-fn value_noise(p: vec2<f32>) -> f32 {
-    let i = floor(p);
-    let f = fract(p);
-    let s = f * f * (3.0 - 2.0 * f);
-    let a = hash2(i);
-    let b = hash2(i + vec2<f32>(1.0, 0.0));
-    let c = hash2(i + vec2<f32>(0.0, 1.0));
-    let d = hash2(i + vec2<f32>(1.0, 1.0));
-    return mix(mix(a, b, s.x), mix(c, d, s.x), s.y);
-}
-
 // Fraction of the sun that reaches a point through the clouds.
-fn cloud_transmission(world: vec3<f32>) -> f32 {
+fn cloud_transmission(ground: vec2<f32>) -> f32 {
     if g.cloud.w < 0.5 {
         return 1.0;
     }
     // Cloud shadows are cast along the sun ray onto the ground plane.
-    let p = (world.xy - g.cloud_offset.xy) * g.cloud.y + g.cloud_offset.zw;
-    let n = 0.5 * value_noise(p) + 0.3 * value_noise(p * 2.03 + 17.0) + 0.2 * value_noise(p * 4.01 + 41.0);
-    let covered = smoothstep(g.cloud.x - 0.04, g.cloud.x + 0.04, n);
-    return 1.0 - g.cloud.z * covered;
+    let uv = (ground - g.cloud_offset.xy) * g.cloud.y;
+    return 1.0 - g.cloud.z * textureSampleLevel(cloud_cover, albedo_sampler, uv, 0.0).r;
 }
 
-fn sun_visibility(world: vec3<f32>, n: vec3<f32>) -> f32 {
-    let lp = g.light_view_proj * vec4<f32>(world, 1.0);
+fn sun_visibility(lp: vec3<f32>, n: vec3<f32>) -> f32 {
     let uv = vec2<f32>(lp.x * 0.5 + 0.5, 0.5 - lp.y * 0.5);
     if uv.x <= 0.0 || uv.x >= 1.0 || uv.y <= 0.0 || uv.y >= 1.0 || lp.z >= 1.0 {
         return 1.0;
@@ -121,7 +108,7 @@ fn fs_main(i: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
     let lambert = max(dot(n, g.sun.xyz), 0.0);
     var direct = 0.0;
     if lambert > 0.0 {
-        direct = g.sun.w * lambert * sun_visibility(i.world, n) * cloud_transmission(i.world);
+        direct = g.sun.w * lambert * sun_visibility(i.light, n) * cloud_transmission(i.ground);
     }
     let radiance = albedo_rgb * (g.light.x + direct);
     return vec4<f32>(radiance * g.light.w, 1.0);
