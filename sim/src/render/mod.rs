@@ -56,7 +56,7 @@ impl Frame {
     /// Mean gray level, 0..=255.
     pub fn mean_gray(&self) -> f64 {
         let p = self.gray.pixels();
-        p.iter().map(|&v| v as f64).sum::<f64>() / p.len() as f64
+        p.iter().map(|&v| v as u64).sum::<u64>() as f64 / p.len() as f64
     }
 }
 
@@ -1434,16 +1434,26 @@ impl Renderer {
             .map_err(|e| RenderError::Readback(e.to_string()))?
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
-        let mut gray = Vec::with_capacity(w * h);
-        let mut rgb = Vec::with_capacity(w * h * 3);
+        // Written in place, row by row: this loop runs on the app thread while the
+        // rasteriser threads wait for the next frame, so every microsecond counts.
+        let mut gray = vec![0u8; w * h];
+        let mut rgb = vec![0u8; w * h * 3];
         {
             let data = slice
                 .get_mapped_range()
                 .map_err(|e| RenderError::Readback(e.to_string()))?;
-            for row in data.chunks(self.padded_row_bytes as usize).take(h) {
-                for px in row[..4 * w].chunks_exact(4) {
-                    rgb.extend_from_slice(&px[..3]);
-                    gray.push(luma(px[0], px[1], px[2]));
+            let rows = data.chunks(self.padded_row_bytes as usize);
+            for ((row, gray_row), rgb_row) in rows
+                .zip(gray.chunks_exact_mut(w))
+                .zip(rgb.chunks_exact_mut(3 * w))
+            {
+                for ((px, g), c) in row[..4 * w]
+                    .chunks_exact(4)
+                    .zip(gray_row.iter_mut())
+                    .zip(rgb_row.chunks_exact_mut(3))
+                {
+                    c.copy_from_slice(&px[..3]);
+                    *g = luma(px[0], px[1], px[2]);
                 }
             }
         }
