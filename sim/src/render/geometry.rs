@@ -102,6 +102,27 @@ impl Painter<'_> {
         }
     }
 
+    /// Turns the triangles emitted since `start` inside out: each is wound the other way
+    /// round and its normals flipped, so it faces the other side. The renderer culls
+    /// back faces, so every surface is wound counter-clockwise seen from the side it
+    /// shows, with its normal towards that side.
+    fn turn_over(&mut self, start: usize) {
+        for t in self.out[start..].chunks_exact_mut(3) {
+            t.swap(1, 2);
+            for v in t.iter_mut() {
+                v.normal = v.normal.map(|c| -c);
+            }
+        }
+    }
+
+    /// Makes the triangles emitted since `start` two-sided: adds a copy of each facing
+    /// the other way (sheets such as billboards, and meshes whose winding is unknown).
+    fn two_sided(&mut self, start: usize) {
+        let end = self.out.len();
+        self.out.extend_from_within(start..end);
+        self.turn_over(end);
+    }
+
     fn triangle(&mut self, p: [[f64; 3]; 3], uv: [[f32; 2]; 3]) {
         let n = normalize(cross(sub(p[1], p[0]), sub(p[2], p[0])));
         for k in 0..3 {
@@ -109,17 +130,20 @@ impl Painter<'_> {
         }
     }
 
-    /// A box with its bottom-face centre at the origin, in local axes.
+    /// A closed box with its bottom-face centre at the origin, in local axes.
     fn cuboid(&mut self, size: [f64; 3]) {
         let [sx, sy, sz] = size;
         let (hx, hy) = (sx / 2.0, sy / 2.0);
+        let start = self.out.len();
         // Sides: u along the bottom edge (counter-clockwise seen from outside), v from
-        // the top edge downwards.
+        // the top edge downwards. These `a × b` point inwards: turned over below.
         self.quad([-hx, -hy, sz], [sx, 0.0, 0.0], [0.0, 0.0, -sz]); // -y face
         self.quad([hx, -hy, sz], [0.0, sy, 0.0], [0.0, 0.0, -sz]); // +x face
         self.quad([hx, hy, sz], [-sx, 0.0, 0.0], [0.0, 0.0, -sz]); // +y face
         self.quad([-hx, hy, sz], [0.0, -sy, 0.0], [0.0, 0.0, -sz]); // -x face
-        self.quad([-hx, -hy, sz], [0.0, sy, 0.0], [sx, 0.0, 0.0]); // top (normal +z)
+        self.quad([-hx, -hy, sz], [0.0, sy, 0.0], [sx, 0.0, 0.0]); // top
+        self.quad([-hx, -hy, 0.0], [sx, 0.0, 0.0], [0.0, sy, 0.0]); // bottom
+        self.turn_over(start);
     }
 
     /// An upright cylinder on the origin.
@@ -152,6 +176,15 @@ impl Painter<'_> {
                     self.uv(radius, radius, d, d),
                     self.uv(x0 + radius, y0 + radius, d, d),
                     self.uv(x1 + radius, y1 + radius, d, d),
+                ],
+            );
+            // Bottom cap, facing down: closes the solid.
+            self.triangle(
+                [[0.0, 0.0, 0.0], [x1, y1, 0.0], [x0, y0, 0.0]],
+                [
+                    self.uv(radius, radius, d, d),
+                    self.uv(x1 + radius, y1 + radius, d, d),
+                    self.uv(x0 + radius, y0 + radius, d, d),
                 ],
             );
         }
@@ -238,6 +271,7 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         let hw = w / 2.0;
         // Local: x up the slope from the foot edge at x = 0, y across.
         p.quad([0.0, hw, 0.0], [l, 0.0, h], [0.0, -w, 0.0]); // running surface
+        p.turn_over(start); // (its `a × b` points down into the ramp)
         p.quad([l, hw, h], [0.0, -w, 0.0], [0.0, 0.0, -h]); // high end (faces +x)
         let uvs = |p: &Painter, pts: [[f64; 3]; 3]| pts.map(|q| p.uv(q[0], h - q[2], l, h));
         let right = [[0.0, -hw, 0.0], [l, -hw, 0.0], [l, -hw, h]];
@@ -322,13 +356,15 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         let start = statics.len();
         let [w, h] = b.size_m;
         // In the local x–z plane, facing -y; u left to right seen from -y, v downwards.
-        Painter {
+        // A sheet: seen from both sides (the back shows the texture mirrored).
+        let mut p = Painter {
             out: &mut statics,
             tint,
             layer,
             tile,
-        }
-        .quad([-w / 2.0, 0.0, h], [w, 0.0, 0.0], [0.0, 0.0, -h]);
+        };
+        p.quad([-w / 2.0, 0.0, h], [w, 0.0, 0.0], [0.0, 0.0, -h]);
+        p.two_sided(start);
         place(&mut statics[start..], &b.pose);
         objects += 1;
     }
@@ -356,6 +392,8 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
             });
             p.triangle(pts, uvs);
         }
+        // Files wind their triangles either way and need not be closed.
+        p.two_sided(start);
         place(&mut statics[start..], &mesh.pose);
         objects += 1;
     }
@@ -409,4 +447,117 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         layers,
         textured_objects: objects,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn winding_normal(t: &[Vertex]) -> [f64; 3] {
+        let p = |i: usize| t[i].position.map(f64::from);
+        cross(sub(p(1), p(0)), sub(p(2), p(0)))
+    }
+
+    fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+        a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    }
+
+    /// Back-face culling shows a triangle only from the side it is wound
+    /// counter-clockwise from, so that side must be the one its normals light: in every
+    /// world the project ships, every static and occluder triangle's winding agrees with
+    /// its vertex normals.
+    #[test]
+    fn every_triangle_is_wound_towards_its_normal_in_every_world() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes");
+        let mut worlds = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "toml") || path.ends_with("Cargo.toml") {
+                continue;
+            }
+            let scene = Scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            let mesh = build(&scene).unwrap();
+            let all = mesh.statics.iter().chain(mesh.occluders.iter().flatten());
+            let vertices: Vec<Vertex> = all.copied().collect();
+            for (k, t) in vertices.chunks_exact(3).enumerate() {
+                let w = winding_normal(t);
+                for v in t {
+                    assert!(
+                        dot(w, v.normal.map(f64::from)) > 0.0,
+                        "{}: triangle {k} is wound away from its normal",
+                        path.display()
+                    );
+                }
+            }
+            worlds += 1;
+        }
+        assert!(worlds >= 7, "{worlds} worlds found in {}", dir.display());
+    }
+
+    /// Solids (boxes, cylinders, ramps) are closed and face outwards, so culling hides
+    /// only their insides; sheets (billboards) are two-sided.
+    #[test]
+    fn solids_face_outwards_and_sheets_both_ways() {
+        let text = r#"
+            [[box]]
+            pose = { position_m = [0, 0, 0], yaw_deg = 30 }
+            size_m = [2, 1, 1.5]
+            material = { texture = "bricks" }
+            [[cylinder]]
+            pose = { position_m = [5, 0, 0] }
+            radius_m = 0.5
+            height_m = 2
+            material = { texture = "noise" }
+            [[ramp]]
+            pose = { position_m = [10, 0, 0], yaw_deg = -20 }
+            length_m = 4
+            width_m = 2
+            rise_m = 0.8
+            material = { texture = "concrete" }
+            [[billboard]]
+            pose = { position_m = [0, 6, 0], yaw_deg = 10 }
+            size_m = [2, 1]
+            material = { texture = "noise" }
+        "#;
+        let scene = Scene::parse(text, Path::new("solids.toml"), ".".into()).unwrap();
+        let mesh = build(&scene).unwrap();
+        let tris: Vec<&[Vertex]> = mesh.statics.chunks_exact(3).collect();
+        // Inside points of each solid, in world coordinates.
+        let (yaw, s) = ((-20f64).to_radians(), 4.0 * 2.0 / 3.0);
+        let insides = [
+            [0.0, 0.0, 0.75],
+            [5.0, 0.0, 1.0],
+            [10.0 + s * yaw.cos(), s * yaw.sin(), 0.2],
+        ];
+        let mut sheet = Vec::new();
+        for t in &tris {
+            let c = [0, 1, 2].map(|a| t.iter().map(|v| v.position[a] as f64).sum::<f64>() / 3.0);
+            let w = winding_normal(t);
+            if c[1] > 3.0 {
+                sheet.push(w);
+                continue;
+            }
+            let inside = insides
+                .iter()
+                .min_by(|a, b| norm(sub(c, **a)).total_cmp(&norm(sub(c, **b))))
+                .unwrap();
+            assert!(
+                dot(w, sub(c, *inside)) > 0.0,
+                "triangle at {c:?} faces into its solid"
+            );
+        }
+        // Box: 6 faces of 2 triangles; cylinder: 20 segments of a side quad and two cap
+        // triangles; ramp: slope and high end (2 each) and 2 sides.
+        assert_eq!(tris.len() - sheet.len(), 12 + 20 * 4 + 6);
+        assert_eq!(sheet.len(), 4, "billboard: two triangles per side");
+        let front = normalize(sheet[0]);
+        assert!(
+            sheet
+                .iter()
+                .filter(|w| dot(normalize(**w), front) < -0.99)
+                .count()
+                == 2
+        );
+    }
 }

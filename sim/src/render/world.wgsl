@@ -98,12 +98,9 @@ fn sun_visibility(lp: vec3<f32>, n: vec3<f32>) -> f32 {
 }
 
 @fragment
-fn fs_main(i: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
-    var n = normalize(i.normal);
-    if !front {
-        // Billboards are double-sided: light the side that is seen.
-        n = -n;
-    }
+fn fs_main(i: VsOut) -> @location(0) vec4<f32> {
+    // Back faces are culled, so the normal is always the seen side's.
+    let n = normalize(i.normal);
     let albedo_rgb = textureSample(albedo, albedo_sampler, i.uv, i.layer).rgb * i.tint;
     let lambert = max(dot(n, g.sun.xyz), 0.0);
     var direct = 0.0;
