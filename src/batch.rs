@@ -21,9 +21,12 @@ the route from the images alone, until it finishes, is lost, or the trial's simu
 limit runs out. Error = distance from the replayed ground-truth position to the taught
 ground-truth path.
 
-Writes OUT/summary.md (paper vs measured table) and per trial OUT/<trial>/: metrics.json,
-trajectory.csv, decisions.csv, trajectory.png, error.png. Files are written atomically
-(temporary file + rename); a trial's metrics.json appears last.
+Writes OUT/summary.md (paper vs measured table) and per trial OUT/<trial>/: summary.md
+(the trial's numbers and plots), metrics.json, trajectory.csv, decisions.csv,
+trajectory.png (Figs. 6/9), error.png, mse.png (MSE vs frame with the milestones, Fig. 5),
+features.png (normalized feature coordinates vs frame and the decision space, Fig. 8).
+Files are written atomically (temporary file + rename); a trial's metrics.json appears
+last.
 
 Examples:
   qualnav batch                          every experiments/*.toml into results/
@@ -36,8 +39,9 @@ bad or a trial could not run; a replay that gets lost is a result, not an error.
 
 /// What `qualnav run --help` adds below the options.
 const RUN_HELP: &str = "\
-Writes DIR/<trial>/{metrics.json, trajectory.csv, decisions.csv, trajectory.png, error.png}
-and prints the measured numbers beside the paper's.
+Writes DIR/<trial>/{summary.md, metrics.json, trajectory.csv, decisions.csv,
+trajectory.png, error.png, mse.png, features.png} and prints the measured numbers beside
+the paper's.
 
 Example:
   qualnav run experiments/indoor-lab.toml --out results";

@@ -1,5 +1,6 @@
 //! `qualnav batch` / `qualnav run` the way a user runs them: a tiny trial file in, a
-//! results directory with the summary, metrics, trajectories and plots out; a bad trial
+//! results directory with the summary, metrics, trajectories and plots (Figs. 5, 6, 8,
+//! 9) out; a bad trial
 //! file is refused with its file, line and field, a non-zero exit, and nothing written.
 //! Needs an off-screen wgpu adapter (llvmpipe/lavapipe where there is no GPU).
 
@@ -31,19 +32,44 @@ fn batch_on_a_tiny_trial_writes_the_summary_and_every_per_trial_file() {
     assert!(stderr.contains("replay: segment"), "{stderr}");
     assert!(stderr.contains("tiny: finished"), "{stderr}");
     let summary = std::fs::read_to_string(out.path().join("summary.md")).unwrap();
-    assert!(summary.contains("| tiny |"), "{summary}");
+    assert!(summary.contains("| [tiny](tiny/summary.md) |"), "{summary}");
     assert!(summary.contains("**finished**"), "{summary}");
     for name in [
+        "summary.md",
         "metrics.json",
         "trajectory.csv",
         "decisions.csv",
         "trajectory.png",
         "error.png",
+        "mse.png",
+        "features.png",
     ] {
         let p = out.path().join("tiny").join(name);
         let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
         assert!(len > 100, "{} missing or empty", p.display());
     }
+    // Fig. 5 and Fig. 8 are plots of this run: the MSE with a zoomed second panel when
+    // more than eight milestones were found (decisions.csv's last column), three segments
+    // over two rows.
+    let csv = std::fs::read_to_string(out.path().join("tiny/decisions.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with(",milestone_frame"));
+    let milestones = csv.lines().skip(1).filter(|l| !l.ends_with(',')).count();
+    assert!(milestones > 0);
+    let mse = image::open(out.path().join("tiny/mse.png"))
+        .unwrap()
+        .to_rgb8();
+    let panels = if milestones > 8 { 2 } else { 1 };
+    assert_eq!(
+        mse.dimensions(),
+        (1000, panels * 400),
+        "{milestones} milestones"
+    );
+    let features = image::open(out.path().join("tiny/features.png"))
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(features.dimensions(), (3 * 480, 2 * 360), "three segments");
+    let trial_md = std::fs::read_to_string(out.path().join("tiny/summary.md")).unwrap();
+    assert!(trial_md.contains("![MSE vs frame](mse.png)"), "{trial_md}");
     let names: Vec<String> = std::fs::read_dir(out.path().join("tiny"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -94,6 +120,8 @@ fn batch_help_explains_inputs_and_outputs() {
         "experiments/*.toml",
         "summary.md",
         "metrics.json",
+        "mse.png",
+        "features.png",
         "--quick",
         "--out",
     ] {

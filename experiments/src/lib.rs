@@ -6,7 +6,7 @@
 //! - [`runner`]: one trial through the nav drive loops and the simulator seam.
 //! - [`metrics`]: error against the taught path vs distance travelled.
 //! - [`report`]: per-trial files, plots and the summary table, written atomically.
-//! - [`plot`]: small PNG line plots.
+//! - [`plot`]: small PNG line and scatter plots.
 //!
 //! No rerun recording yet.
 

@@ -1,7 +1,9 @@
-//! Small line plots as PNG (the paper's Figs. 6 and 9: trajectories teach vs replay
-//! seen from above; error vs distance travelled). Drawn directly into an `image`
-//! buffer with a built-in 3×5 pixel font for tick labels and titles, so the testbed
-//! needs no plotting library or system fonts.
+//! Small line and scatter plots as PNG: the paper's Figs. 6 and 9 (trajectories teach
+//! vs replay seen from above; error vs distance travelled), Fig. 5 (MSE of the feature
+//! x-coordinates against the milestone vs frame) and Fig. 8 (normalized feature
+//! coordinates vs frame, and the decision space of Fig. 4). Drawn directly into an
+//! `image` buffer with a built-in 3×5 pixel font for tick labels and titles, so the
+//! testbed needs no plotting library or system fonts.
 
 use image::{Rgb, RgbImage};
 
@@ -10,13 +12,37 @@ pub const RED: Rgb<u8> = Rgb([210, 40, 40]);
 pub const GRAY: Rgb<u8> = Rgb([150, 150, 150]);
 pub const LIGHT: Rgb<u8> = Rgb([228, 228, 228]);
 pub const BLACK: Rgb<u8> = Rgb([0, 0, 0]);
+pub const GREEN: Rgb<u8> = Rgb([40, 150, 60]);
+pub const ORANGE: Rgb<u8> = Rgb([230, 130, 20]);
+pub const WHITE: Rgb<u8> = Rgb([255, 255, 255]);
+
+/// How a series is drawn.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Style {
+    /// Joined by a line; the first point is marked.
+    Line,
+    /// One dot of this radius (pixels) per point.
+    Dots(f64),
+}
 
 /// One series: points in data units, a colour and a legend label.
 pub struct Series<'a> {
     pub points: &'a [[f64; 2]],
     pub color: Rgb<u8>,
     pub label: &'a str,
+    pub style: Style,
 }
+
+/// A labelled point in data units (e.g. the locations a, b, c of Fig. 6).
+pub struct Annotation<'a> {
+    pub at: [f64; 2],
+    pub text: &'a str,
+    pub color: Rgb<u8>,
+}
+
+/// Background colour of the plot area at data coordinates `(x, y)`; `None` leaves it
+/// white.
+pub type Shade<'a> = &'a dyn Fn(f64, f64) -> Option<Rgb<u8>>;
 
 /// A plot layout.
 pub struct Plot<'a> {
@@ -27,8 +53,37 @@ pub struct Plot<'a> {
     pub equal_aspect: bool,
     /// Extra horizontal reference line (`y = value`), drawn dashed.
     pub reference_y: Option<f64>,
+    /// Fixed x axis (no padding); default: fitted to the data.
+    pub x_range: Option<[f64; 2]>,
+    /// Fixed y axis (no padding); points beyond it are drawn at its edge.
+    pub y_range: Option<[f64; 2]>,
+    /// Background of the plot area by data coordinates (decision bands, regions).
+    pub shade: Option<Shade<'a>>,
+    /// Vertical marker lines (`x = value`), drawn dashed.
+    pub vertical_lines_x: &'a [f64],
+    /// Labelled points drawn over the series.
+    pub annotations: &'a [Annotation<'a>],
     pub width: u32,
     pub height: u32,
+}
+
+impl Default for Plot<'_> {
+    fn default() -> Self {
+        Plot {
+            title: "",
+            x_label: "",
+            y_label: "",
+            equal_aspect: false,
+            reference_y: None,
+            x_range: None,
+            y_range: None,
+            shade: None,
+            vertical_lines_x: &[],
+            annotations: &[],
+            width: 800,
+            height: 400,
+        }
+    }
 }
 
 const MARGIN_LEFT: f64 = 70.0;
@@ -73,6 +128,12 @@ pub fn render(plot: &Plot, series: &[Series]) -> RgbImage {
     };
     (x0, x1) = pad(x0, x1);
     (y0, y1) = pad(y0, y1);
+    if let Some([a, b]) = plot.x_range.filter(|r| r[1] > r[0]) {
+        (x0, x1) = (a, b);
+    }
+    if let Some([a, b]) = plot.y_range.filter(|r| r[1] > r[0]) {
+        (y0, y1) = (a, b);
+    }
     let area_w = plot.width as f64 - MARGIN_LEFT - MARGIN_RIGHT;
     let area_h = plot.height as f64 - MARGIN_TOP - MARGIN_BOTTOM;
     if plot.equal_aspect {
@@ -84,14 +145,29 @@ pub fn render(plot: &Plot, series: &[Series]) -> RgbImage {
         y0 = cy - 0.5 * area_h / scale;
         y1 = cy + 0.5 * area_h / scale;
     }
+    // Points beyond a fixed axis are drawn at its edge.
     let to_px = |p: [f64; 2]| -> (f64, f64) {
+        let (x, y) = (p[0].clamp(x0, x1), p[1].clamp(y0, y1));
         (
-            MARGIN_LEFT + (p[0] - x0) / (x1 - x0) * area_w,
-            MARGIN_TOP + (1.0 - (p[1] - y0) / (y1 - y0)) * area_h,
+            MARGIN_LEFT + (x - x0) / (x1 - x0) * area_w,
+            MARGIN_TOP + (1.0 - (y - y0) / (y1 - y0)) * area_h,
         )
     };
+    if let Some(shade) = plot.shade {
+        for py in MARGIN_TOP as u32..(MARGIN_TOP + area_h) as u32 {
+            let y = y0 + (1.0 - (py as f64 + 0.5 - MARGIN_TOP) / area_h) * (y1 - y0);
+            for px in MARGIN_LEFT as u32..(MARGIN_LEFT + area_w) as u32 {
+                let x = x0 + (px as f64 + 0.5 - MARGIN_LEFT) / area_w * (x1 - x0);
+                if let Some(c) = shade(x, y) {
+                    put(&mut img, px as i64, py as i64, c);
+                }
+            }
+        }
+    }
 
     // Grid and tick labels.
+    // Over a shaded background the grid would hide the shading; only the ticks stay.
+    let grid = plot.shade.is_none();
     for (v, is_x) in ticks(x0, x1)
         .into_iter()
         .map(|v| (v, true))
@@ -100,11 +176,20 @@ pub fn render(plot: &Plot, series: &[Series]) -> RgbImage {
         let label = tick_label(v);
         if is_x {
             let (px, _) = to_px([v, y0]);
+            if grid {
+                line(
+                    &mut img,
+                    (px, MARGIN_TOP),
+                    (px, MARGIN_TOP + area_h),
+                    LIGHT,
+                    1,
+                );
+            }
             line(
                 &mut img,
-                (px, MARGIN_TOP),
                 (px, MARGIN_TOP + area_h),
-                LIGHT,
+                (px, MARGIN_TOP + area_h + 4.0),
+                BLACK,
                 1,
             );
             let w = text_width(&label, 2) as f64;
@@ -118,11 +203,20 @@ pub fn render(plot: &Plot, series: &[Series]) -> RgbImage {
             );
         } else {
             let (_, py) = to_px([x0, v]);
+            if grid {
+                line(
+                    &mut img,
+                    (MARGIN_LEFT, py),
+                    (MARGIN_LEFT + area_w, py),
+                    LIGHT,
+                    1,
+                );
+            }
             line(
                 &mut img,
+                (MARGIN_LEFT - 4.0, py),
                 (MARGIN_LEFT, py),
-                (MARGIN_LEFT + area_w, py),
-                LIGHT,
+                BLACK,
                 1,
             );
             let w = text_width(&label, 2) as f64;
@@ -152,28 +246,64 @@ pub fn render(plot: &Plot, series: &[Series]) -> RgbImage {
             x += 12.0;
         }
     }
+    for &vx in plot.vertical_lines_x {
+        if !(vx.is_finite() && (x0..=x1).contains(&vx)) {
+            continue;
+        }
+        let (px, _) = to_px([vx, y0]);
+        let mut y = t;
+        while y < b {
+            line(&mut img, (px, y), (px, (y + 4.0).min(b)), GRAY, 1);
+            y += 8.0;
+        }
+    }
     for s in series {
-        let mut prev: Option<(f64, f64)> = None;
-        for p in s.points {
-            if !(p[0].is_finite() && p[1].is_finite()) {
-                prev = None;
-                continue;
+        match s.style {
+            Style::Line => {
+                let mut prev: Option<(f64, f64)> = None;
+                for p in s.points {
+                    if !(p[0].is_finite() && p[1].is_finite()) {
+                        prev = None;
+                        continue;
+                    }
+                    let q = to_px(*p);
+                    if let Some(a) = prev {
+                        line(&mut img, a, q, s.color, 2);
+                    }
+                    prev = Some(q);
+                }
+                // Mark the start of each series.
+                if let Some(p) = s
+                    .points
+                    .iter()
+                    .find(|p| p[0].is_finite() && p[1].is_finite())
+                {
+                    let (px, py) = to_px(*p);
+                    disc(&mut img, px, py, 4.0, s.color);
+                }
             }
-            let q = to_px(*p);
-            if let Some(a) = prev {
-                line(&mut img, a, q, s.color, 2);
+            Style::Dots(radius) => {
+                // Infinite coordinates (eq. (1) at u_d = 0) lie beyond any axis: drawn at
+                // its edge like every other point outside a fixed range.
+                for p in s
+                    .points
+                    .iter()
+                    .filter(|p| !(p[0].is_nan() || p[1].is_nan()))
+                {
+                    let (px, py) = to_px(*p);
+                    disc(&mut img, px, py, radius, s.color);
+                }
             }
-            prev = Some(q);
         }
-        // Mark the start of each series.
-        if let Some(p) = s
-            .points
-            .iter()
-            .find(|p| p[0].is_finite() && p[1].is_finite())
-        {
-            let (px, py) = to_px(*p);
-            disc(&mut img, px, py, 4.0, s.color);
+    }
+    for a in plot.annotations {
+        if !(a.at[0].is_finite() && a.at[1].is_finite()) {
+            continue;
         }
+        let (px, py) = to_px(a.at);
+        disc(&mut img, px, py, 6.0, BLACK);
+        disc(&mut img, px, py, 4.5, a.color);
+        text(&mut img, px + 9.0, py - 14.0, a.text, BLACK, 2);
     }
     // Title, axis labels, legend.
     text(&mut img, MARGIN_LEFT, 10.0, plot.title, BLACK, 2);
@@ -190,10 +320,30 @@ pub fn render(plot: &Plot, series: &[Series]) -> RgbImage {
     let mut lx = r;
     for s in series.iter().rev() {
         lx -= text_width(s.label, 2) as f64 + 30.0;
-        line(&mut img, (lx, 31.0), (lx + 18.0, 31.0), s.color, 3);
+        match s.style {
+            Style::Line => line(&mut img, (lx, 31.0), (lx + 18.0, 31.0), s.color, 3),
+            Style::Dots(_) => disc(&mut img, lx + 9.0, 31.0, 4.0, s.color),
+        }
         text(&mut img, lx + 22.0, 26.0, s.label, BLACK, 2);
     }
     img
+}
+
+/// Lays plots out on a grid, `columns` wide, row by row; cells take the largest plot's
+/// size, white where a plot is smaller.
+pub fn tile(plots: &[RgbImage], columns: usize) -> RgbImage {
+    let columns = columns.max(1);
+    let cell_w = plots.iter().map(|p| p.width()).max().unwrap_or(1);
+    let cell_h = plots.iter().map(|p| p.height()).max().unwrap_or(1);
+    let rows = plots.len().div_ceil(columns).max(1);
+    let mut out = RgbImage::from_pixel(cell_w * columns as u32, cell_h * rows as u32, WHITE);
+    for (i, p) in plots.iter().enumerate() {
+        let (ox, oy) = ((i % columns) as u32 * cell_w, (i / columns) as u32 * cell_h);
+        for (x, y, c) in p.enumerate_pixels() {
+            out.put_pixel(ox + x, oy + y, *c);
+        }
+    }
+    out
 }
 
 /// Round tick values covering `[a, b]` (about 5–10 of them).
@@ -350,14 +500,15 @@ mod tests {
                 x_label: "X (M)",
                 y_label: "Y (M)",
                 equal_aspect: true,
-                reference_y: None,
                 width: 400,
                 height: 300,
+                ..Plot::default()
             },
             &[Series {
                 points: &pts,
                 color: RED,
                 label: "REPLAY",
+                style: Style::Line,
             }],
         );
         let red = img

@@ -1,17 +1,23 @@
 //! What a batch leaves in `results/` (DESIGN.md "Outputs"): per trial `metrics.json`,
 //! `trajectory.csv` (taught and replayed ground truth with the error against distance),
 //! `decisions.csv` (the navigator per replay frame), `trajectory.png` (top view, teach
-//! vs replay, Figs. 6/9) and `error.png` (error vs distance); and `summary.md` with the
-//! paper's numbers beside the measured ones. Every file is written to a temporary name
-//! in its directory and renamed into place, so an interrupted batch never leaves a
-//! half-written file that looks complete.
+//! vs replay, Figs. 6/9), `error.png` (error vs distance), `mse.png` (MSE of the
+//! feature x-coordinates against the milestone vs frame, Fig. 5), `features.png`
+//! (normalized feature coordinates vs frame for three segments and their decision
+//! space, Fig. 8) and `summary.md` (the trial's numbers with its plots); and the batch's
+//! `summary.md` with the paper's numbers beside the measured ones. Every file is written
+//! to a temporary name in its directory and renamed into place, so an interrupted batch
+//! never leaves a half-written file that looks complete.
 
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::plot::{self, Plot, Series};
-use crate::runner::TrialResult;
+use image::{Rgb, RgbImage};
+use qualnav::control::{self, Vote};
+
+use crate::plot::{self, Plot, Series, Style};
+use crate::runner::{DecisionRow, TrialResult};
 
 /// Why results could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -93,12 +99,13 @@ pub fn trajectory_csv(r: &TrialResult) -> String {
 }
 
 fn decisions_csv(r: &TrialResult) -> String {
-    let mut s =
-        String::from("frame,time_s,segment,state,command,n_left,n_right,tracked,stored,mse_px2\n");
+    let mut s = String::from(
+        "frame,time_s,segment,state,command,n_left,n_right,tracked,stored,mse_px2,milestone_frame\n",
+    );
     for d in &r.decisions {
         let _ = writeln!(
             s,
-            "{},{:.4},{},{},{},{},{},{},{},{}",
+            "{},{:.4},{},{},{},{},{},{},{},{},{}",
             d.frame,
             d.time_s,
             d.segment,
@@ -108,10 +115,296 @@ fn decisions_csv(r: &TrialResult) -> String {
             d.n_right,
             d.tracked,
             d.stored,
-            d.mse_px2.map(|m| format!("{m:.3}")).unwrap_or_default()
+            d.mse_px2.map(|m| format!("{m:.3}")).unwrap_or_default(),
+            d.milestone_frame.map(|f| f.to_string()).unwrap_or_default()
         );
     }
     s
+}
+
+/// Fig. 5's data: `(frame, MSE px²)` for every replay frame (NaN where no feature was
+/// tracked) and the frames where milestones were found (the MSE minima).
+pub fn mse_series(r: &TrialResult) -> (Vec<[f64; 2]>, Vec<f64>) {
+    let points = r
+        .decisions
+        .iter()
+        .map(|d| [d.frame as f64, d.mse_px2.map_or(f64::NAN, f64::from)])
+        .collect();
+    let milestones = r
+        .decisions
+        .iter()
+        .filter_map(|d| d.milestone_frame.map(|f| f as f64))
+        .collect();
+    (points, milestones)
+}
+
+/// The top of the MSE axis: the largest value, unless a few spikes (acquisitions far
+/// from the stored positions) would flatten everything else — then 1.2 × the 98th
+/// percentile, and the spikes are drawn at the edge. Returns the top and whether it
+/// clips.
+fn mse_axis_top(values: &[f64]) -> (f64, bool) {
+    let mut v: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    if v.is_empty() {
+        return (1.0, false);
+    }
+    v.sort_by(f64::total_cmp);
+    let max = v[v.len() - 1];
+    let p98 = v[((v.len() - 1) as f64 * 0.98).round() as usize];
+    if max > 2.0 * p98 && p98 > 0.0 {
+        (1.2 * p98, true)
+    } else {
+        (max.max(1e-3) * 1.05, false)
+    }
+}
+
+/// Fig. 5: the MSE between the current and the milestone feature x-coordinates vs
+/// frame, milestones marked; with more than eight milestones a second panel zooms in
+/// on five segments in the middle of the run.
+pub fn mse_figure(r: &TrialResult) -> RgbImage {
+    let (points, milestones) = mse_series(r);
+    let values: Vec<f64> = points.iter().map(|p| p[1]).collect();
+    let (top, clipped) = mse_axis_top(&values);
+    let panel = |title: &str, pts: &[[f64; 2]], x_range: Option<[f64; 2]>| {
+        plot::render(
+            &Plot {
+                title,
+                x_label: "REPLAY FRAME",
+                y_label: "MSE (PX2)",
+                x_range,
+                y_range: Some([0.0, top]),
+                vertical_lines_x: &milestones,
+                width: 1000,
+                height: 400,
+                ..Plot::default()
+            },
+            &[Series {
+                points: pts,
+                color: plot::RED,
+                label: "MSE OF X VS MILESTONE",
+                style: Style::Line,
+            }],
+        )
+    };
+    let clip_note = if clipped {
+        format!(", ABOVE {top:.0} CLIPPED")
+    } else {
+        String::new()
+    };
+    let title = format!("{} MSE VS FRAME, DASHED: MILESTONES{clip_note}", r.name);
+    let whole = panel(&title, &points, None);
+    if milestones.len() <= 8 {
+        return whole;
+    }
+    // Five segments around the middle: from the milestone before to the one after.
+    let mid = milestones.len() / 2;
+    let (a, b) = (
+        milestones[mid - 3],
+        milestones[(mid + 2).min(milestones.len() - 1)],
+    );
+    let zoom: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|p| p[0] >= a && p[0] <= b)
+        .collect();
+    let title = format!("ZOOM: FRAMES {a:.0} TO {b:.0}");
+    let detail = panel(&title, &zoom, Some([a, b]));
+    plot::tile(&[whole, detail], 1)
+}
+
+/// The segments Fig. 8 shows: three spread over the replay (at 20 %, 50 % and 80 % of
+/// the segments that were driven with features for at least 3 frames), like the
+/// paper's a, b and c.
+pub fn fig8_segments(r: &TrialResult) -> Vec<usize> {
+    let mut frames_with_features: Vec<(usize, usize)> = Vec::new();
+    for d in r.decisions.iter().filter(|d| !d.features.is_empty()) {
+        match frames_with_features.last_mut() {
+            Some((seg, n)) if *seg == d.segment => *n += 1,
+            _ => frames_with_features.push((d.segment, 1)),
+        }
+    }
+    let mut candidates: Vec<usize> = frames_with_features
+        .iter()
+        .filter(|(_, n)| *n >= 3)
+        .map(|(s, _)| *s)
+        .collect();
+    candidates.dedup();
+    if candidates.len() <= 3 {
+        return candidates;
+    }
+    let last = (candidates.len() - 1) as f64;
+    let mut picked: Vec<usize> = [0.2, 0.5, 0.8]
+        .iter()
+        .map(|q| candidates[(q * last).round() as usize])
+        .collect();
+    picked.dedup();
+    picked
+}
+
+/// The frame of a segment that Fig. 8's bottom panel shows: its second frame with
+/// tracked features (the paper's "frame 2 of each segment"), or its first if it has
+/// only one.
+fn fig8_snapshot(r: &TrialResult, segment: usize) -> Option<&DecisionRow> {
+    let mut rows = r
+        .decisions
+        .iter()
+        .filter(|d| d.segment == segment && !d.features.is_empty());
+    let first = rows.next();
+    rows.next().or(first)
+}
+
+/// Where the robot was (replayed ground truth, x and y) at the snapshot frame of each of
+/// Fig. 8's segments: the locations a, b, c marked in the top view (Fig. 6).
+pub fn fig8_locations(r: &TrialResult) -> Vec<(usize, [f64; 2])> {
+    fig8_segments(r)
+        .into_iter()
+        .filter_map(|segment| {
+            let t = fig8_snapshot(r, segment)?.time_s;
+            let p = r
+                .replayed
+                .iter()
+                .min_by(|a, b| (a.time_s - t).abs().total_cmp(&(b.time_s - t).abs()))?;
+            Some((segment, [p.x_m, p.y_m]))
+        })
+        .collect()
+}
+
+/// Background of Fig. 8's top panels: the bands of eq. (1).
+fn band(_x: f64, y: f64) -> Option<Rgb<u8>> {
+    Some(if y < 0.0 {
+        Rgb([250, 222, 222])
+    } else if y <= 1.0 {
+        Rgb([236, 236, 236])
+    } else {
+        Rgb([220, 230, 250])
+    })
+}
+
+fn vote_color(v: Vote) -> Rgb<u8> {
+    match v {
+        Vote::Left => plot::RED,
+        Vote::Right => plot::BLUE,
+        Vote::None => plot::GRAY,
+    }
+}
+
+/// Fig. 8: for three segments, the normalized coordinate y of eq. (1) of every tracked
+/// feature vs frame (y < 0 votes turn left, 0..1 no turn, > 1 turn right; coloured by
+/// the vote cast, which also honours the dead zone), and below each, the features of
+/// the segment's second frame in the decision space of Fig. 4 (u_d across, u_t up),
+/// shaded by the vote the rule gives there.
+pub fn features_figure(r: &TrialResult) -> RgbImage {
+    let segments = fig8_segments(r);
+    if segments.is_empty() {
+        let title = format!("{} NO SEGMENT WITH TRACKED FEATURES", r.name);
+        return plot::render(
+            &Plot {
+                title: &title,
+                width: 480,
+                height: 360,
+                ..Plot::default()
+            },
+            &[],
+        );
+    }
+    let half_width = r
+        .decisions
+        .iter()
+        .flat_map(|d| d.features.iter())
+        .map(|f| f.u_current.abs().max(f.u_milestone.abs()))
+        .filter(|u| u.is_finite())
+        .fold(20.0f32, f32::max);
+    let half = f64::from((half_width / 20.0).ceil() * 20.0);
+    let dead_zone_px = r.dead_zone_px;
+    let region = move |u_d: f64, u_t: f64| -> Option<Rgb<u8>> {
+        Some(match control::vote(u_t as f32, u_d as f32, dead_zone_px) {
+            Vote::Left => Rgb([250, 222, 222]),
+            Vote::Right => Rgb([220, 230, 250]),
+            Vote::None => Rgb([236, 236, 236]),
+        })
+    };
+    let mut top = Vec::new();
+    let mut bottom = Vec::new();
+    for (k, &segment) in segments.iter().enumerate() {
+        let rows: Vec<&DecisionRow> = r
+            .decisions
+            .iter()
+            .filter(|d| d.segment == segment && !d.features.is_empty())
+            .collect();
+        let mut by_vote: [Vec<[f64; 2]>; 3] = Default::default();
+        for d in &rows {
+            for f in &d.features {
+                by_vote[vote_slot(f.vote)].push([d.frame as f64, f64::from(f.normalized)]);
+            }
+        }
+        let letter = ['A', 'B', 'C'][k.min(2)];
+        let title = format!("({letter}) SEGMENT {segment}: Y VS FRAME");
+        let series = vote_series(&by_vote, 2.5);
+        let (f0, f1) = (
+            rows.first().map_or(0.0, |d| d.frame as f64),
+            rows.last().map_or(1.0, |d| d.frame as f64),
+        );
+        top.push(plot::render(
+            &Plot {
+                title: &title,
+                x_label: "REPLAY FRAME",
+                y_label: "NORMALIZED Y",
+                x_range: Some([f0 - 0.5, f1 + 0.5]),
+                y_range: Some([-1.5, 2.5]),
+                shade: Some(&band),
+                width: 480,
+                height: 360,
+                ..Plot::default()
+            },
+            &series,
+        ));
+        let snapshot = fig8_snapshot(r, segment);
+        let mut by_vote: [Vec<[f64; 2]>; 3] = Default::default();
+        if let Some(d) = snapshot {
+            for f in &d.features {
+                by_vote[vote_slot(f.vote)].push([f64::from(f.u_milestone), f64::from(f.u_current)]);
+            }
+        }
+        let title = format!(
+            "({letter}) FRAME {}: UT VS UD (PX)",
+            snapshot.map_or(0, |d| d.frame)
+        );
+        bottom.push(plot::render(
+            &Plot {
+                title: &title,
+                x_label: "UD: MILESTONE X (PX)",
+                y_label: "UT (PX)",
+                x_range: Some([-half, half]),
+                y_range: Some([-half, half]),
+                shade: Some(&region),
+                width: 480,
+                height: 360,
+                ..Plot::default()
+            },
+            &vote_series(&by_vote, 3.0),
+        ));
+    }
+    let columns = top.len();
+    top.extend(bottom);
+    plot::tile(&top, columns)
+}
+
+fn vote_slot(v: Vote) -> usize {
+    match v {
+        Vote::Left => 0,
+        Vote::None => 1,
+        Vote::Right => 2,
+    }
+}
+
+fn vote_series(by_vote: &[Vec<[f64; 2]>; 3], radius: f64) -> [Series<'_>; 3] {
+    let labels = ["LEFT", "NONE", "RIGHT"];
+    let votes = [Vote::Left, Vote::None, Vote::Right];
+    std::array::from_fn(|i| Series {
+        points: &by_vote[i],
+        color: vote_color(votes[i]),
+        label: labels[i],
+        style: Style::Dots(radius),
+    })
 }
 
 /// Writes one trial's files into `dir`; returns the paths written.
@@ -134,26 +427,45 @@ pub fn write_trial(dir: &Path, r: &TrialResult) -> Result<Vec<PathBuf>, ReportEr
     let teach: Vec<[f64; 2]> = r.taught.iter().map(|p| [p.x_m, p.y_m]).collect();
     let replay: Vec<[f64; 2]> = r.replayed.iter().map(|p| [p.x_m, p.y_m]).collect();
     let title = format!("{} TOP VIEW", r.name);
+    // The segments of Fig. 8 where the replay drove them, lettered as there.
+    let locations = fig8_locations(r);
+    let letters: Vec<String> = locations
+        .iter()
+        .zip(["A", "B", "C"])
+        .map(|((segment, _), l)| format!("{l} ({segment})"))
+        .collect();
+    let marks: Vec<plot::Annotation> = locations
+        .iter()
+        .zip(&letters)
+        .map(|((_, at), text)| plot::Annotation {
+            at: *at,
+            text,
+            color: plot::GREEN,
+        })
+        .collect();
     let top = plot::render(
         &Plot {
             title: &title,
             x_label: "X (M)",
             y_label: "Y (M)",
             equal_aspect: true,
-            reference_y: None,
+            annotations: &marks,
             width: 800,
             height: 640,
+            ..Plot::default()
         },
         &[
             Series {
                 points: &teach,
                 color: plot::BLUE,
                 label: "TEACH",
+                style: Style::Line,
             },
             Series {
                 points: &replay,
                 color: plot::RED,
                 label: "REPLAY",
+                style: Style::Line,
             },
         ],
     );
@@ -167,24 +479,117 @@ pub fn write_trial(dir: &Path, r: &TrialResult) -> Result<Vec<PathBuf>, ReportEr
             title: &title,
             x_label: "DISTANCE TRAVELLED (M)",
             y_label: "ERROR (M)",
-            equal_aspect: false,
             reference_y: Some(0.2),
             width: 800,
             height: 400,
+            ..Plot::default()
         },
         &[Series {
             points: &err,
             color: plot::RED,
             label: "DISTANCE TO TAUGHT PATH",
+            style: Style::Line,
         }],
     );
     let p = dir.join("error.png");
     png(&p, &ep)?;
     written.push(p);
+    let p = dir.join("mse.png");
+    png(&p, &mse_figure(r))?;
+    written.push(p);
+    let p = dir.join("features.png");
+    png(&p, &features_figure(r))?;
+    written.push(p);
+    let p = dir.join("summary.md");
+    write_atomic(&p, trial_md(r).as_bytes())?;
+    written.push(p);
     // metrics.json last: its presence marks a complete trial directory.
     write_atomic(&json_path, json.as_bytes())?;
     written.push(json_path);
     Ok(written)
+}
+
+/// The trial's own `summary.md`: its numbers beside the paper's, and its plots.
+pub fn trial_md(r: &TrialResult) -> String {
+    let m = &r.metrics;
+    let mut s = String::new();
+    let _ = writeln!(s, "# {} — {}\n", r.name, r.description);
+    if r.quick {
+        s.push_str("**Quick run (`--quick`): cut to its first metres; not comparable with the paper.**\n\n");
+    }
+    let _ = writeln!(
+        s,
+        "Scene `{}`, camera `{}`, renderer {}.\n",
+        r.scene, r.camera, r.adapter
+    );
+    s.push_str("| | paper | measured |\n|---|---|---|\n");
+    let p = &r.paper;
+    let _ = writeln!(
+        s,
+        "| outcome | {} | **{}** ({}/{} segments, {} stops) |",
+        if p.outcome.is_empty() {
+            "—"
+        } else {
+            &p.outcome
+        },
+        r.replay.outcome.as_str(),
+        r.replay.segments_reached,
+        r.replay.segments,
+        r.replay.stops
+    );
+    let _ = writeln!(
+        s,
+        "| max error m | {} | {:.3} |",
+        opt(p.max_error_m, ""),
+        m.max_error_m
+    );
+    let _ = writeln!(
+        s,
+        "| final error m | {} | {:.3} |",
+        opt(p.final_error_m, ""),
+        m.final_error_m
+    );
+    let _ = writeln!(
+        s,
+        "| share < 0.2 m | {} | {:.0} % |",
+        p.share_below_0_2_m
+            .map(|v| format!("{:.0} %", 100.0 * v))
+            .unwrap_or_else(|| "—".into()),
+        100.0 * m.share_below_0_2_m
+    );
+    let _ = writeln!(
+        s,
+        "| progress along the taught path | — | {:.0} % |",
+        100.0 * m.progress
+    );
+    let _ = writeln!(
+        s,
+        "| frames teach + replay | — | {} + {} |\n",
+        r.teach.frames, r.replay.frames
+    );
+    s.push_str("## Paths (Figs. 6, 9)\n\n![top view](trajectory.png)\n\n![error vs distance](error.png)\n\n");
+    s.push_str(
+        "## Milestones (Fig. 5)\n\nMSE of the tracked features' x-coordinates against the milestone \
+         image, per replay frame; dashed lines: the frames where milestones were found (the MSE minima).\n\n\
+         ![MSE vs frame](mse.png)\n\n",
+    );
+    let segments: Vec<String> = fig8_segments(r).iter().map(|s| s.to_string()).collect();
+    let _ = writeln!(
+        s,
+        "## Decisions (Fig. 8)\n\nTop: the normalized coordinate y of eq. (1) of every tracked feature \
+         vs frame for segments {} (y < 0: turn left, 0..1: no turn, > 1: turn right; colour = the vote \
+         cast: red left, blue right, gray none, which also honours the {:.0} px dead zone; values \
+         beyond the axis at its edge). Bottom: each segment's second frame in the decision space \
+         (u_d across, u_t up, shaded by the vote the rule gives there).\n\n![features](features.png)\n",
+        if segments.is_empty() {
+            "— (none had tracked features)".to_string()
+        } else {
+            segments.join(", ")
+        },
+        r.dead_zone_px
+    );
+    s.push_str("## Files\n\n`metrics.json`, `trajectory.csv`, `decisions.csv` (per replay frame: segment, state, command, N_L, N_R, tracked, stored, MSE, milestone frame).\n");
+    s
 }
 
 /// A trial's row in the summary: either its result or why it did not run.
@@ -223,7 +628,8 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
                 let m = &r.metrics;
                 let _ = writeln!(
                     s,
-                    "| {} | {:.1} | {} | {} / {} / {} | **{}** | {}/{} | {:.0} % | {:.3} | {:.3} | {:.0} % | {} | {}+{} | {:.0} ({:.0} / {:.0} / {:.0}) |",
+                    "| [{}]({}/summary.md) | {:.1} | {} | {} / {} / {} | **{}** | {}/{} | {:.0} % | {:.3} | {:.3} | {:.0} % | {} | {}+{} | {:.0} ({:.0} / {:.0} / {:.0}) |",
+                    r.name,
                     r.name,
                     m.taught_length_m,
                     if p.outcome.is_empty() {
@@ -285,8 +691,183 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
         "\nColumns: *path m* = length of the taught ground-truth path; *segments* = milestones reached / segments taught; \
          *progress* = how far along the taught path the robot came to rest; *final error* = distance to the taught \
          path where the robot came to rest; *<0.2 m* = share of the replayed distance within 0.2 m of the taught \
-         path; *stops* = times the navigator stopped for lost features (§III-B). Per trial: `<trial>/metrics.json`, \
-         `trajectory.csv`, `decisions.csv`, `trajectory.png`, `error.png`.\n",
+         path; *stops* = times the navigator stopped for lost features (§III-B). Per trial: `<trial>/summary.md` \
+         (its numbers and plots), `metrics.json`, `trajectory.csv`, `decisions.csv`, `trajectory.png`, `error.png`, \
+         `mse.png` (Fig. 5), `features.png` (Fig. 8).\n",
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::PathMetrics;
+    use crate::runner::{
+        FeatureSample, Outcome, ReplaySummary, TeachSummary, TrialResult, WallTime,
+    };
+
+    /// A replay of `segments` segments of 10 frames: the MSE falls linearly to the
+    /// milestone and jumps back up at the next segment; the features have fixed
+    /// normalized coordinates chosen per vote.
+    fn synthetic(segments: usize) -> TrialResult {
+        let mut decisions = Vec::new();
+        for seg in 0..segments {
+            for k in 0..10u64 {
+                let frame = seg as u64 * 10 + k;
+                // Three features: left (y = -0.5), none (y = 0.5), right (y = 1.5).
+                let features = vec![
+                    FeatureSample {
+                        index: 0,
+                        u_current: -20.0,
+                        u_milestone: 40.0,
+                        normalized: control::normalized(-20.0, 40.0),
+                        vote: control::vote(-20.0, 40.0, 5.0),
+                    },
+                    FeatureSample {
+                        index: 1,
+                        u_current: 20.0,
+                        u_milestone: 40.0,
+                        normalized: control::normalized(20.0, 40.0),
+                        vote: control::vote(20.0, 40.0, 5.0),
+                    },
+                    FeatureSample {
+                        index: 2,
+                        u_current: 60.0,
+                        u_milestone: 40.0,
+                        normalized: control::normalized(60.0, 40.0),
+                        vote: control::vote(60.0, 40.0, 5.0),
+                    },
+                ];
+                decisions.push(DecisionRow {
+                    frame,
+                    time_s: frame as f64 / 15.0,
+                    segment: seg,
+                    state: "driving",
+                    command: "straight",
+                    n_left: 1,
+                    n_right: 1,
+                    tracked: 3,
+                    stored: 3,
+                    mse_px2: Some(100.0 - 10.0 * k as f32),
+                    milestone_frame: (k == 9).then_some(frame),
+                    features,
+                });
+            }
+        }
+        let metrics = PathMetrics {
+            taught_length_m: 1.0,
+            replayed_length_m: 1.0,
+            max_error_m: 0.1,
+            mean_error_m: 0.05,
+            final_error_m: 0.02,
+            final_to_taught_end_m: 0.02,
+            share_below_0_2_m: 1.0,
+            progress: 1.0,
+        };
+        TrialResult {
+            name: "synthetic".into(),
+            description: "test".into(),
+            scene: "room.toml".into(),
+            camera: "webcam".into(),
+            adapter: "none".into(),
+            quick: false,
+            path_length_m: 1.0,
+            teach: TeachSummary {
+                frames: 10,
+                segments,
+                sim_time_s: 1.0,
+                mean_features: 3.0,
+            },
+            replay: ReplaySummary {
+                outcome: Outcome::Finished,
+                frames: decisions.len() as u64,
+                segments_reached: segments,
+                segments,
+                stops: 0,
+                sim_time_s: 1.0,
+                sim_time_limit_s: 10.0,
+            },
+            metrics,
+            wall: WallTime::default(),
+            paper: Default::default(),
+            dead_zone_px: 5.0,
+            taught: Vec::new(),
+            replayed: Vec::new(),
+            errors: Vec::new(),
+            decisions,
+        }
+    }
+
+    #[test]
+    fn the_synthetic_features_vote_as_their_band_says() {
+        let r = synthetic(1);
+        let f = &r.decisions[0].features;
+        assert_eq!(
+            f.iter().map(|f| f.vote).collect::<Vec<_>>(),
+            [Vote::Left, Vote::None, Vote::Right]
+        );
+        assert!(f[0].normalized < 0.0 && (0.0..=1.0).contains(&f[1].normalized));
+        assert!(f[2].normalized > 1.0);
+    }
+
+    #[test]
+    fn mse_series_has_a_point_per_frame_and_the_milestones() {
+        let r = synthetic(4);
+        let (points, milestones) = mse_series(&r);
+        assert_eq!(points.len(), 40);
+        assert_eq!(points[3], [3.0, 70.0]);
+        assert_eq!(milestones, [9.0, 19.0, 29.0, 39.0]);
+        let img = mse_figure(&r);
+        // One panel up to 8 milestones; the MSE's red line and gray milestone dashes.
+        assert_eq!(img.dimensions(), (1000, 400));
+        let red = img.pixels().filter(|p| **p == plot::RED).count();
+        let gray = img.pixels().filter(|p| **p == plot::GRAY).count();
+        assert!(red > 500, "{red} red pixels");
+        assert!(gray > 4 * 60, "{gray} gray pixels: milestone marks missing");
+        // More than 8 milestones: a zoomed second panel.
+        assert_eq!(mse_figure(&synthetic(12)).dimensions(), (1000, 800));
+    }
+
+    #[test]
+    fn a_single_spike_is_clipped_not_flattening_the_mse_axis() {
+        let mut values: Vec<f64> = (0..200).map(|i| f64::from(i % 10)).collect();
+        values.push(5000.0);
+        let (top, clipped) = mse_axis_top(&values);
+        assert!(clipped && top < 20.0, "{top}");
+        let (top, clipped) = mse_axis_top(&[1.0, 2.0, 3.0]);
+        assert!(!clipped && top >= 3.0, "{top}");
+    }
+
+    #[test]
+    fn fig8_picks_three_spread_segments_and_draws_each_vote_in_its_band() {
+        let r = synthetic(11);
+        assert_eq!(fig8_segments(&r), [2, 5, 8]);
+        assert_eq!(fig8_segments(&synthetic(2)), [0, 1]);
+        let img = features_figure(&r);
+        assert_eq!(img.dimensions(), (3 * 480, 2 * 360));
+        // Top-left panel: y axis [-1.5, 2.5] over the plot area (rows 40..310): each
+        // vote's dots lie in the band of its normalized coordinate.
+        let area_h = 360.0 - 40.0 - 50.0;
+        let row_of = |y: f64| (40.0 + (1.0 - (y + 1.5) / 4.0) * area_h).round() as u32;
+        let count = |color: Rgb<u8>, y: f64| {
+            let row = row_of(y);
+            (row - 3..=row + 3)
+                .flat_map(|py| (70..460).map(move |px| (px, py)))
+                .filter(|&(px, py)| *img.get_pixel(px, py) == color)
+                .count()
+        };
+        assert!(count(plot::RED, -0.5) > 20, "left votes not at y = -0.5");
+        assert!(count(plot::GRAY, 0.5) > 20, "no votes not at y = 0.5");
+        assert!(count(plot::BLUE, 1.5) > 20, "right votes not at y = 1.5");
+        assert_eq!(count(plot::RED, 1.5), 0);
+        assert_eq!(count(plot::BLUE, -0.5), 0);
+    }
+
+    #[test]
+    fn trial_summary_links_the_plots() {
+        let md = trial_md(&synthetic(3));
+        for s in ["trajectory.png", "error.png", "mse.png", "features.png"] {
+            assert!(md.contains(&format!("]({s})")), "summary lacks {s}:\n{md}");
+        }
+    }
 }

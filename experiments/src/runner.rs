@@ -12,6 +12,7 @@ use std::ops::ControlFlow;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
+use qualnav::control::Vote;
 use qualnav::drive::{ReplayEnd, replay_loop, teach_loop};
 use qualnav::replay::{ReplayState, Replayer};
 use qualnav::teach::Teacher;
@@ -115,6 +116,20 @@ pub struct ReplaySummary {
     pub sim_time_limit_s: f64,
 }
 
+/// One tracked feature of a replay frame, as the plots of Fig. 8 need it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FeatureSample {
+    /// Index of the feature among its segment's stored features.
+    pub index: u16,
+    /// u_t: current x relative to the image centre, pixels.
+    pub u_current: f32,
+    /// u_d: milestone x relative to the image centre, pixels.
+    pub u_milestone: f32,
+    /// The normalized coordinate y of eq. (1): < 0 turn left, 0..1 no turn, > 1 right.
+    pub normalized: f32,
+    pub vote: Vote,
+}
+
 /// One replay frame as the navigator saw it (for plots and the decisions CSV).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct DecisionRow {
@@ -128,6 +143,11 @@ pub struct DecisionRow {
     pub tracked: usize,
     pub stored: usize,
     pub mse_px2: Option<f32>,
+    /// A milestone was confirmed in this frame; it lay at this frame (the MSE minimum).
+    pub milestone_frame: Option<u64>,
+    /// Every tracked feature (Fig. 8); at most the segment's stored features (≤ 50).
+    #[serde(skip)]
+    pub features: Vec<FeatureSample>,
 }
 
 /// Everything one trial produced.
@@ -146,6 +166,9 @@ pub struct TrialResult {
     pub metrics: PathMetrics,
     pub wall: WallTime,
     pub paper: crate::spec::PaperResult,
+    /// The replay's dead zone, pixels (§II-D), for drawing the decision space.
+    #[serde(skip)]
+    pub dead_zone_px: f32,
     #[serde(skip)]
     pub taught: Vec<PoseSample>,
     #[serde(skip)]
@@ -347,6 +370,18 @@ pub fn run_trial(
             tracked: d.tracked,
             stored: d.stored,
             mse_px2: d.mse_px2,
+            milestone_frame: d.milestone.map(|m| m.minimum_frame),
+            features: d
+                .features
+                .iter()
+                .map(|f| FeatureSample {
+                    index: u16::try_from(f.index).unwrap_or(u16::MAX),
+                    u_current: f.u_current,
+                    u_milestone: f.u_milestone,
+                    normalized: f.normalized,
+                    vote: f.vote,
+                })
+                .collect(),
         });
         progress(&Progress {
             phase: "replay",
@@ -405,6 +440,7 @@ pub fn run_trial(
             navigation_s: total - camera_s,
         },
         paper: spec.paper.clone(),
+        dead_zone_px: spec.replay_config().control.dead_zone_px,
         taught,
         replayed,
         errors,

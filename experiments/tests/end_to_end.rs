@@ -82,11 +82,14 @@ fn tiny_trial_replays_to_the_end_of_the_taught_path_with_small_error() {
     let trial_dir = dir.path().join("tiny");
     let written = report::write_trial(&trial_dir, &result).unwrap();
     for name in [
+        "summary.md",
         "metrics.json",
         "trajectory.csv",
         "decisions.csv",
         "trajectory.png",
         "error.png",
+        "mse.png",
+        "features.png",
     ] {
         assert!(
             written.contains(&trial_dir.join(name)),
@@ -122,9 +125,31 @@ fn tiny_trial_replays_to_the_end_of_the_taught_path_with_small_error() {
         .unwrap()
         .to_rgb8();
     assert_eq!(png.dimensions(), (800, 640));
+    // Fig. 5: one MSE point per replay frame, a milestone mark per milestone reached.
+    let (mse, milestones) = report::mse_series(&result);
+    assert_eq!(mse.len() as u64, result.replay.frames);
+    assert_eq!(milestones.len(), result.replay.segments_reached);
+    assert!(
+        milestones.windows(2).all(|w| w[0] < w[1]),
+        "milestones not in order: {milestones:?}"
+    );
+    let csv = std::fs::read_to_string(trial_dir.join("decisions.csv")).unwrap();
+    assert_eq!(
+        csv.lines().skip(1).filter(|l| !l.ends_with(',')).count(),
+        result.replay.segments_reached,
+        "milestone_frame column"
+    );
+    // Fig. 8: three segments spread over the run, each with tracked features.
+    let segments = report::fig8_segments(&result);
+    assert_eq!(segments.len(), 3, "{segments:?}");
+    assert!(segments.windows(2).all(|w| w[0] < w[1]));
+    let features = image::open(trial_dir.join("features.png"))
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(features.dimensions(), (3 * 480, 2 * 360));
     let summary = report::summary_md(&[SummaryRow::Ran(&result)], false, 1.0, &result.adapter);
     assert!(
-        summary.contains("| tiny |") && summary.contains("**finished**"),
+        summary.contains("| [tiny](tiny/summary.md) |") && summary.contains("**finished**"),
         "{summary}"
     );
 }
