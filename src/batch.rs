@@ -10,6 +10,28 @@ use clap::Args as ClapArgs;
 use qualnav_experiments::report::{self, SummaryRow};
 use qualnav_experiments::{Progress, QUICK_LENGTH_M, TrialSpec, discover, run_trial};
 
+/// What `--help` says about Rerun recordings (with the `rerun` feature).
+#[cfg(feature = "rerun")]
+const RERUN_HELP: &str = "
+Rerun recordings (--rerun): the whole trial on simulated time, teaching on the timelines
+teach_time / teach_frame, the replay on replay_time / replay_frame (pick one in the
+viewer). In 3D (world/...): the scene's ground and objects, the waypoints, the
+ground-truth robot pose (world/teach/robot, world/replay/robot), the taught path
+(world/taught_path) and the replayed path; the camera image of each frame
+(teach/camera/image, replay/camera/image) with the features coloured by their vote (turn
+left red, turn right blue, no vote gray, lost yellow), lines to their milestone-image
+positions and, at segment starts, the milestone positions (green); scalars over time:
+N_L, N_R (replay/votes), tracked and stored features, MSE against the milestone
+(replay/mse_px2), segment, command (turn rate, forward speed) and the distance to the
+taught path (replay/error_m); events (milestones, acquisitions, state changes) and the
+trial's summary. --rerun-every N logs the image and features only every N-th frame (and
+at segment starts); a 320x240 image is 77 kB a frame before compression.
+Open a recording with `rerun FILE.rrd` (the viewer: `pip install rerun-sdk==0.36.3`, the
+version the recordings are written with).";
+#[cfg(not(feature = "rerun"))]
+const RERUN_HELP: &str = "
+Built without the `rerun` feature: no Rerun recordings (build with `--features rerun`).";
+
 /// What `qualnav batch --help` adds below the options.
 const BATCH_HELP: &str = "\
 Each trial file (experiments/*.toml) names a world (scenes/*.toml), a camera, the taught
@@ -24,14 +46,15 @@ ground-truth path.
 Writes OUT/summary.md (paper vs measured table) and per trial OUT/<trial>/: summary.md
 (the trial's numbers and plots), metrics.json, trajectory.csv, decisions.csv,
 trajectory.png (Figs. 6/9), error.png, mse.png (MSE vs frame with the milestones, Fig. 5),
-features.png (normalized feature coordinates vs frame and the decision space, Fig. 8).
-Files are written atomically (temporary file + rename); a trial's metrics.json appears
-last.
+features.png (normalized feature coordinates vs frame and the decision space, Fig. 8), and
+with --rerun recording.rrd. Files are written atomically (temporary file + rename); a
+trial's metrics.json appears last.
 
 Examples:
   qualnav batch                          every experiments/*.toml into results/
   qualnav batch --quick --out /tmp/q     smoke run: each trial cut to its first 3 m
   qualnav batch experiments/indoor-lab.toml
+  qualnav batch --quick --rerun          ... and a Rerun recording per trial (feature rerun)
 
 Rendering needs a wgpu adapter; without a GPU, Mesa's llvmpipe/lavapipe (choose with
 WGPU_BACKEND=gl|vulkan, WGPU_ADAPTER_NAME). Exit status is non-zero when a trial file is
@@ -43,12 +66,15 @@ Writes DIR/<trial>/{summary.md, metrics.json, trajectory.csv, decisions.csv,
 trajectory.png, error.png, mse.png, features.png} and prints the measured numbers beside
 the paper's.
 
-Example:
-  qualnav run experiments/indoor-lab.toml --out results";
+Examples:
+  qualnav run experiments/indoor-lab.toml --out results
+  qualnav run experiments/indoor-lab.toml --quick --rerun lab.rrd     then: rerun lab.rrd
+  qualnav run experiments/indoor-lab.toml --quick --rerun-spawn       live in the viewer
+(the last two with the `rerun` feature)";
 
 /// Run the paper's trials in simulation and write a results directory.
 #[derive(ClapArgs)]
-#[command(after_long_help = BATCH_HELP)]
+#[command(after_long_help = with_rerun_help(BATCH_HELP))]
 pub struct Args {
     /// Trial files; default: every *.toml in experiments/.
     trials: Vec<PathBuf>,
@@ -58,11 +84,20 @@ pub struct Args {
     /// Cut every trial to its first 3 m (a smoke run; not comparable with the paper).
     #[arg(long)]
     quick: bool,
+    /// Record each trial to OUT/<trial>/recording.rrd (Rerun; open with `rerun FILE`).
+    #[cfg(feature = "rerun")]
+    #[arg(long)]
+    rerun: bool,
+    /// Log the camera image and features every N-th frame only (poses and scalars every
+    /// frame).
+    #[cfg(feature = "rerun")]
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    rerun_every: u32,
 }
 
 /// Run one trial (teach then replay in simulation) and write its results.
 #[derive(ClapArgs)]
-#[command(after_long_help = RUN_HELP)]
+#[command(after_long_help = with_rerun_help(RUN_HELP))]
 pub struct RunArgs {
     /// The trial file.
     trial: PathBuf,
@@ -72,6 +107,42 @@ pub struct RunArgs {
     /// Cut the trial to its first 3 m.
     #[arg(long)]
     quick: bool,
+    /// Record the trial to this Rerun file (.rrd; open with `rerun FILE`).
+    #[cfg(feature = "rerun")]
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun: Option<PathBuf>,
+    /// Spawn the Rerun viewer (`rerun` on PATH) and stream the trial to it live.
+    #[cfg(feature = "rerun")]
+    #[arg(long)]
+    rerun_spawn: bool,
+    /// Log the camera image and features every N-th frame only (poses and scalars every
+    /// frame).
+    #[cfg(feature = "rerun")]
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    rerun_every: u32,
+}
+
+/// The help text below the options, with what recordings hold.
+fn with_rerun_help(text: &str) -> String {
+    format!("{text}\n{RERUN_HELP}")
+}
+
+/// Where a trial's Rerun recording goes (nothing without the `rerun` feature).
+#[derive(Clone, Debug, Default)]
+#[cfg_attr(not(feature = "rerun"), allow(dead_code))]
+struct RerunPlan {
+    /// Write this file.
+    file: Option<PathBuf>,
+    /// Batch: write OUT/<trial>/recording.rrd.
+    per_trial_file: bool,
+    spawn: bool,
+    every: u32,
+}
+
+impl RerunPlan {
+    fn wanted(&self) -> bool {
+        self.file.is_some() || self.per_trial_file || self.spawn
+    }
 }
 
 /// Prints progress on stderr at most every two seconds, and at every phase change.
@@ -125,6 +196,7 @@ fn run_one_trial(
     label: String,
     out: &Path,
     quick: bool,
+    rerun: &RerunPlan,
 ) -> anyhow::Result<qualnav_experiments::TrialResult> {
     let spec = if quick {
         spec.quick(QUICK_LENGTH_M)
@@ -136,10 +208,28 @@ fn run_one_trial(
         last: None,
         last_phase: "",
     };
-    let result = run_trial(&spec, quick, &mut |p| reporter.report(p))
-        .with_context(|| format!("trial {} ({})", spec.name, spec.file.display()))?;
-    let dir = out.join(&result.name);
-    report::write_trial(&dir, &result).with_context(|| format!("writing {}", dir.display()))?;
+    let dir = out.join(&spec.name);
+    let context = || format!("trial {} ({})", spec.name, spec.file.display());
+    let (result, recording) = if rerun.wanted() {
+        record_trial(&spec, quick, &dir, rerun, &mut |p| reporter.report(p))?
+    } else {
+        let result = run_trial(&spec, quick, &mut |p| reporter.report(p)).with_context(context)?;
+        (result, None)
+    };
+    // The trial's summary links the recording: by name inside its directory.
+    let link = recording
+        .as_deref()
+        .map(|p| p.strip_prefix(&dir).unwrap_or(p));
+    report::write_trial_with_recording(&dir, &result, link)
+        .with_context(|| format!("writing {}", dir.display()))?;
+    if let Some(p) = &recording {
+        eprintln!(
+            "{}: Rerun recording {} (open it with `rerun {}`)",
+            result.name,
+            p.display(),
+            p.display()
+        );
+    }
     let m = &result.metrics;
     eprintln!(
         "{}: {} ({}/{} segments, {} stops), max error {:.3} m, final {:.3} m, {:.0} % < 0.2 m; paper: {} max {} final {}; {:.0} s wall -> {}",
@@ -170,7 +260,70 @@ fn run_one_trial(
     Ok(result)
 }
 
+/// Runs the trial with a Rerun recording; returns the result and the file written.
+#[cfg(feature = "rerun")]
+fn record_trial(
+    spec: &TrialSpec,
+    quick: bool,
+    dir: &Path,
+    plan: &RerunPlan,
+    progress: &mut dyn FnMut(&Progress),
+) -> anyhow::Result<(qualnav_experiments::TrialResult, Option<PathBuf>)> {
+    use qualnav_experiments::recording::{Recorder, RecordingOptions};
+    let file = match (&plan.file, plan.per_trial_file) {
+        (Some(f), _) => Some(f.clone()),
+        (None, true) => Some(dir.join("recording.rrd")),
+        (None, false) => None,
+    };
+    if plan.per_trial_file {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let options = RecordingOptions {
+        file: file.clone(),
+        spawn_viewer: plan.spawn,
+        image_every: plan.every,
+    };
+    let mut recorder = Recorder::new(&spec.name, &options).with_context(|| {
+        format!(
+            "Rerun recording{}",
+            file.as_ref()
+                .map(|f| format!(" {}", f.display()))
+                .unwrap_or_default()
+        )
+    })?;
+    let result = qualnav_experiments::run_trial_observed(spec, quick, progress, &mut recorder)
+        .with_context(|| format!("trial {} ({})", spec.name, spec.file.display()))?;
+    let written = recorder.finish(&result).with_context(|| {
+        format!(
+            "finishing the Rerun recording{}",
+            file.as_ref()
+                .map(|f| format!(" {}", f.display()))
+                .unwrap_or_default()
+        )
+    })?;
+    Ok((result, written))
+}
+
+#[cfg(not(feature = "rerun"))]
+fn record_trial(
+    _spec: &TrialSpec,
+    _quick: bool,
+    _dir: &Path,
+    _plan: &RerunPlan,
+    _progress: &mut dyn FnMut(&Progress),
+) -> anyhow::Result<(qualnav_experiments::TrialResult, Option<PathBuf>)> {
+    bail!("this qualnav was built without the `rerun` feature: no recordings")
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
+    #[cfg(feature = "rerun")]
+    let plan = RerunPlan {
+        per_trial_file: args.rerun,
+        every: args.rerun_every,
+        ..RerunPlan::default()
+    };
+    #[cfg(not(feature = "rerun"))]
+    let plan = RerunPlan::default();
     let paths = if args.trials.is_empty() {
         let dir = Path::new("experiments");
         let found = discover(dir).with_context(|| {
@@ -198,7 +351,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             format_len(spec, args.quick),
             spec.scene_path().display()
         );
-        match run_one_trial(spec, label, &args.out, args.quick) {
+        match run_one_trial(spec, label, &args.out, args.quick, &plan) {
             Ok(r) => results.push(Ok(r)),
             Err(e) => {
                 eprintln!("error: {e:#}");
@@ -258,5 +411,14 @@ pub fn run_single(args: RunArgs) -> anyhow::Result<()> {
     let spec = TrialSpec::load(&args.trial)
         .with_context(|| format!("trial file {}", args.trial.display()))?;
     let label = spec.name.clone();
-    run_one_trial(&spec, label, &args.out, args.quick).map(|_| ())
+    #[cfg(feature = "rerun")]
+    let plan = RerunPlan {
+        file: args.rerun.clone(),
+        spawn: args.rerun_spawn,
+        every: args.rerun_every,
+        ..RerunPlan::default()
+    };
+    #[cfg(not(feature = "rerun"))]
+    let plan = RerunPlan::default();
+    run_one_trial(&spec, label, &args.out, args.quick, &plan).map(|_| ())
 }

@@ -1,6 +1,8 @@
 //! `qualnav batch` / `qualnav run` the way a user runs them: a tiny trial file in, a
 //! results directory with the summary, metrics, trajectories and plots (Figs. 5, 6, 8,
-//! 9) out; a bad trial
+//! 9) out, and with the `rerun` feature a Rerun recording; a `--rerun` file in a missing
+//! directory and `--rerun-spawn` without a viewer are refused before the trial runs; a
+//! bad trial
 //! file is refused with its file, line and field, a non-zero exit, and nothing written.
 //! Needs an off-screen wgpu adapter (llvmpipe/lavapipe where there is no GPU).
 
@@ -18,13 +20,11 @@ fn tiny() -> PathBuf {
 #[test]
 fn batch_on_a_tiny_trial_writes_the_summary_and_every_per_trial_file() {
     let out = tempfile::tempdir().unwrap();
-    let status = qualnav()
-        .arg("batch")
-        .arg(tiny())
-        .arg("--out")
-        .arg(out.path())
-        .output()
-        .unwrap();
+    let mut cmd = qualnav();
+    cmd.arg("batch").arg(tiny()).arg("--out").arg(out.path());
+    #[cfg(feature = "rerun")]
+    cmd.args(["--rerun", "--rerun-every", "2"]);
+    let status = cmd.output().unwrap();
     let stderr = String::from_utf8_lossy(&status.stderr);
     assert!(status.status.success(), "{stderr}");
     // Progress on stderr: trial i/N, the phases, the result line.
@@ -70,6 +70,19 @@ fn batch_on_a_tiny_trial_writes_the_summary_and_every_per_trial_file() {
     assert_eq!(features.dimensions(), (3 * 480, 2 * 360), "three segments");
     let trial_md = std::fs::read_to_string(out.path().join("tiny/summary.md")).unwrap();
     assert!(trial_md.contains("![MSE vs frame](mse.png)"), "{trial_md}");
+    #[cfg(feature = "rerun")]
+    {
+        let rrd = out.path().join("tiny/recording.rrd");
+        qualnav_experiments::recording::check_complete(&rrd).unwrap();
+        assert!(std::fs::metadata(&rrd).unwrap().len() > 100_000);
+        assert!(
+            trial_md.contains("[`recording.rrd`](recording.rrd)"),
+            "{trial_md}"
+        );
+        assert!(stderr.contains("open it with `rerun "), "{stderr}");
+    }
+    #[cfg(not(feature = "rerun"))]
+    assert!(!trial_md.contains(".rrd"), "{trial_md}");
     let names: Vec<String> = std::fs::read_dir(out.path().join("tiny"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -111,6 +124,58 @@ fn a_bad_trial_file_is_refused_with_file_line_and_field_and_nothing_is_written()
     }
 }
 
+/// `qualnav run` with Rerun arguments that cannot work: refused with `message`, before
+/// the trial ran (no progress) and with nothing written.
+#[cfg(feature = "rerun")]
+fn refused_before_the_trial(args: &[&std::ffi::OsStr], path_env: Option<&Path>, message: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("results");
+    let mut cmd = qualnav();
+    cmd.arg("run").arg(tiny()).arg("--out").arg(&out).args(args);
+    if let Some(p) = path_env {
+        cmd.env("PATH", p);
+    }
+    let status = cmd.output().unwrap();
+    let stderr = String::from_utf8_lossy(&status.stderr);
+    assert!(!status.status.success(), "{stderr}");
+    assert!(stderr.contains(message), "{stderr}");
+    assert!(
+        !stderr.contains("teach: segment"),
+        "the trial ran: {stderr}"
+    );
+    assert!(!out.exists(), "results written");
+}
+
+#[cfg(feature = "rerun")]
+#[test]
+fn a_rerun_file_in_a_missing_directory_is_refused_before_the_trial_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("no-such-dir/lab.rrd");
+    refused_before_the_trial(
+        &["--rerun".as_ref(), rrd.as_os_str()],
+        None,
+        &format!("{}: directory", rrd.display()),
+    );
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "files left"
+    );
+}
+
+#[cfg(feature = "rerun")]
+#[test]
+fn rerun_spawn_without_a_viewer_says_how_to_install_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty_path = dir.path().join("bin");
+    std::fs::create_dir(&empty_path).unwrap();
+    refused_before_the_trial(
+        &["--rerun-spawn".as_ref()],
+        Some(&empty_path),
+        "pip install rerun-sdk==0.36.3",
+    );
+}
+
 #[test]
 fn batch_help_explains_inputs_and_outputs() {
     let status = qualnav().args(["batch", "--help"]).output().unwrap();
@@ -127,4 +192,21 @@ fn batch_help_explains_inputs_and_outputs() {
     ] {
         assert!(help.contains(s), "help lacks {s}: {help}");
     }
+    #[cfg(feature = "rerun")]
+    for sub in ["batch", "run"] {
+        let status = qualnav().args([sub, "--help"]).output().unwrap();
+        let help = String::from_utf8_lossy(&status.stdout);
+        for s in [
+            "--rerun",
+            "--rerun-every",
+            "rerun FILE.rrd",
+            "pip install rerun-sdk==0.36.3",
+            "replay/votes",
+            "replay_time",
+        ] {
+            assert!(help.contains(s), "{sub} help lacks {s}: {help}");
+        }
+    }
+    #[cfg(not(feature = "rerun"))]
+    assert!(help.contains("without the `rerun` feature"), "{help}");
 }

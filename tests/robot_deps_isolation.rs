@@ -1,7 +1,8 @@
 //! The default build carries none of the real robot's dependencies: without
 //! `--features robot`, `cargo tree` of the `qualnav` binary's package must not list the
 //! robot crate, the serial port, V4L2, terminal or signal crates. With the feature on,
-//! they must be there (so this test can tell the difference).
+//! they must be there (so this test can tell the difference). Likewise the Rerun SDK:
+//! only `--features rerun` brings it (about 350 crates: arrow, tokio, tonic, ...).
 //!
 //! Runs `cargo tree --offline` on the workspace: no network, a second or so.
 
@@ -16,6 +17,10 @@ const ROBOT_ONLY: [&str; 6] = [
     "crossterm",
     "ctrlc",
 ];
+
+/// Crates only Rerun recordings need (`--features rerun`). Not crossterm: the SDK's
+/// table printer pulls it in, so it is "robot only" in the default build alone.
+const RERUN_ONLY: [&str; 5] = ["rerun", "re_sdk", "re_log_encoding", "arrow", "tonic"];
 
 fn tree(features: &[&str]) -> Vec<String> {
     let mut cmd = Command::new(env!("CARGO"));
@@ -67,6 +72,24 @@ fn robot_feature_brings_the_robot_dependencies() {
         assert!(
             crates.iter().any(|c| c == name),
             "{name} missing with --features robot"
+        );
+    }
+}
+
+#[test]
+fn default_build_has_no_rerun_sdk_and_the_rerun_feature_brings_it() {
+    let default = tree(&[]);
+    for name in RERUN_ONLY {
+        assert!(
+            !default.iter().any(|c| c == name),
+            "{name} is in the default build's dependency tree"
+        );
+    }
+    let with = tree(&["--features", "rerun"]);
+    for name in RERUN_ONLY {
+        assert!(
+            with.iter().any(|c| c == name),
+            "{name} missing with --features rerun"
         );
     }
 }

@@ -7,18 +7,23 @@
 //! - [`metrics`]: error against the taught path vs distance travelled.
 //! - [`report`]: per-trial files, plots and the summary table, written atomically.
 //! - [`plot`]: small PNG line and scatter plots.
-//!
-//! No rerun recording yet.
+//! - `recording` (cargo feature `rerun`, off by default): a [`runner::TrialObserver`]
+//!   that records a trial to a Rerun `.rrd` file or a spawned viewer.
 
 pub mod metrics;
 pub mod plot;
+#[cfg(feature = "rerun")]
+pub mod recording;
 pub mod report;
 pub mod runner;
 pub mod spec;
 
 use std::path::{Path, PathBuf};
 
-pub use runner::{Outcome, Progress, RunError, TrialResult, run_trial};
+pub use runner::{
+    NoObserver, Outcome, Progress, RunError, TrialObserver, TrialResult, run_trial,
+    run_trial_observed,
+};
 pub use spec::{SpecError, TrialSpec};
 
 /// Length a `--quick` run cuts every trial to, metres.

@@ -409,6 +409,16 @@ fn vote_series(by_vote: &[Vec<[f64; 2]>; 3], radius: f64) -> [Series<'_>; 3] {
 
 /// Writes one trial's files into `dir`; returns the paths written.
 pub fn write_trial(dir: &Path, r: &TrialResult) -> Result<Vec<PathBuf>, ReportError> {
+    write_trial_with_recording(dir, r, None)
+}
+
+/// [`write_trial`], and the trial's `summary.md` links `recording` (a Rerun `.rrd` file
+/// written for this run; relative to `dir` when it lies inside it).
+pub fn write_trial_with_recording(
+    dir: &Path,
+    r: &TrialResult,
+    recording: Option<&Path>,
+) -> Result<Vec<PathBuf>, ReportError> {
     let mut written = Vec::new();
     let json_path = dir.join("metrics.json");
     let json = serde_json::to_string_pretty(r).map_err(|e| ReportError::Encode {
@@ -501,7 +511,7 @@ pub fn write_trial(dir: &Path, r: &TrialResult) -> Result<Vec<PathBuf>, ReportEr
     png(&p, &features_figure(r))?;
     written.push(p);
     let p = dir.join("summary.md");
-    write_atomic(&p, trial_md(r).as_bytes())?;
+    write_atomic(&p, trial_md(r, recording).as_bytes())?;
     written.push(p);
     // metrics.json last: its presence marks a complete trial directory.
     write_atomic(&json_path, json.as_bytes())?;
@@ -509,8 +519,9 @@ pub fn write_trial(dir: &Path, r: &TrialResult) -> Result<Vec<PathBuf>, ReportEr
     Ok(written)
 }
 
-/// The trial's own `summary.md`: its numbers beside the paper's, and its plots.
-pub fn trial_md(r: &TrialResult) -> String {
+/// The trial's own `summary.md`: its numbers beside the paper's, its plots, and the Rerun
+/// recording when one was written.
+pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
     let m = &r.metrics;
     let mut s = String::new();
     let _ = writeln!(s, "# {} — {}\n", r.name, r.description);
@@ -589,6 +600,13 @@ pub fn trial_md(r: &TrialResult) -> String {
         r.dead_zone_px
     );
     s.push_str("## Files\n\n`metrics.json`, `trajectory.csv`, `decisions.csv` (per replay frame: segment, state, command, N_L, N_R, tracked, stored, MSE, milestone frame).\n");
+    if let Some(rec) = recording {
+        let _ = writeln!(
+            s,
+            "\nRerun recording: [`{0}`]({0}) — open it with `rerun {0}` (viewer: `pip install rerun-sdk==0.36.3`).",
+            rec.display()
+        );
+    }
     s
 }
 
@@ -693,7 +711,7 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
          path where the robot came to rest; *<0.2 m* = share of the replayed distance within 0.2 m of the taught \
          path; *stops* = times the navigator stopped for lost features (§III-B). Per trial: `<trial>/summary.md` \
          (its numbers and plots), `metrics.json`, `trajectory.csv`, `decisions.csv`, `trajectory.png`, `error.png`, \
-         `mse.png` (Fig. 5), `features.png` (Fig. 8).\n",
+         `mse.png` (Fig. 5), `features.png` (Fig. 8); `recording.rrd` with `--rerun`.\n",
     );
     s
 }
@@ -864,10 +882,15 @@ mod tests {
     }
 
     #[test]
-    fn trial_summary_links_the_plots() {
-        let md = trial_md(&synthetic(3));
+    fn trial_summary_links_the_plots_and_the_recording() {
+        let md = trial_md(&synthetic(3), None);
         for s in ["trajectory.png", "error.png", "mse.png", "features.png"] {
             assert!(md.contains(&format!("]({s})")), "summary lacks {s}:\n{md}");
+        }
+        assert!(!md.contains(".rrd"), "{md}");
+        let md = trial_md(&synthetic(3), Some(Path::new("recording.rrd")));
+        for s in ["[`recording.rrd`](recording.rrd)", "rerun recording.rrd"] {
+            assert!(md.contains(s), "summary lacks {s}:\n{md}");
         }
     }
 }

@@ -6,6 +6,10 @@
 //! ground truth.
 //!
 //! Wall time is measured for the report only; it never enters the simulation.
+//!
+//! A [`TrialObserver`] sees every teach and replay frame with the simulator's ground
+//! truth as the trial runs (the Rerun recording in [`crate::recording`] is one); the
+//! runner itself knows nothing of what an observer does with it.
 
 use std::cell::Cell;
 use std::ops::ControlFlow;
@@ -13,9 +17,10 @@ use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use qualnav::control::Vote;
-use qualnav::drive::{ReplayEnd, replay_loop, teach_loop};
-use qualnav::replay::{ReplayState, Replayer};
-use qualnav::teach::Teacher;
+use qualnav::drive::{Frame, ReplayEnd, replay_loop, teach_loop};
+use qualnav::replay::{Decision, ReplayState, Replayer};
+use qualnav::route::Route;
+use qualnav::teach::{TeachStep, Teacher};
 use qualnav_scenes::Scene;
 use qualnav_sim::base::{BaseConfig, OdometryConfig};
 use qualnav_sim::physics::{GroundTruth, P3atConfig, PhysicsConfig, World};
@@ -150,6 +155,28 @@ pub struct DecisionRow {
     pub features: Vec<FeatureSample>,
 }
 
+/// What a trial shows an observer as it runs: every teach and replay frame with the
+/// simulator's ground-truth pose at its exposure. Observers only watch; they cannot
+/// change the trial. Every method defaults to doing nothing.
+pub trait TrialObserver {
+    /// Before teaching starts.
+    fn trial_started(&mut self, _spec: &TrialSpec, _scene: &Scene) {}
+    /// A teaching frame, the teacher's step on it, and where the robot stood.
+    fn teach_frame(&mut self, _frame: &Frame, _step: &TeachStep, _truth: &GroundTruth) {}
+    /// Teaching is done: the route and the taught ground-truth path (thinned).
+    fn taught(&mut self, _route: &Route, _taught: &[PoseSample]) {}
+    /// A replay frame, the replayer's decision on it, and where the robot stood.
+    fn replay_frame(&mut self, _frame: &Frame, _decision: &Decision, _truth: &GroundTruth) {}
+    /// Replay is done and the robot has come to rest: the replayed ground-truth path
+    /// (thinned) and its error against the taught path.
+    fn replay_ended(&mut self, _replayed: &[PoseSample], _errors: &[ErrorSample]) {}
+}
+
+/// The observer that watches nothing.
+pub struct NoObserver;
+
+impl TrialObserver for NoObserver {}
+
 /// Everything one trial produced.
 #[derive(Clone, Debug, Serialize)]
 pub struct TrialResult {
@@ -228,8 +255,19 @@ pub fn run_trial(
     quick: bool,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<TrialResult, RunError> {
+    run_trial_observed(spec, quick, progress, &mut NoObserver)
+}
+
+/// Runs one trial and shows every frame to `observer` (e.g. a Rerun recording).
+pub fn run_trial_observed(
+    spec: &TrialSpec,
+    quick: bool,
+    progress: &mut dyn FnMut(&Progress),
+    observer: &mut dyn TrialObserver,
+) -> Result<TrialResult, RunError> {
     let started = Instant::now();
     let scene = Scene::load(spec.scene_path())?;
+    observer.trial_started(spec, &scene);
     let camera_model = spec.camera_model();
     let base_config = spec.base.clone();
     let wp = &spec.teach.waypoints_m;
@@ -281,6 +319,8 @@ pub fn run_trial(
         Teacher::new(spec.nav.teach.clone()).map_err(|e| RunError::Teach(e.to_string()))?,
         |frame, step| {
             teach_frames += 1;
+            // The physics stands at this frame's exposure until the next frame is asked for.
+            observer.teach_frame(frame, step, &shared.borrow().ground_truth());
             progress(&Progress {
                 phase: "teach",
                 frame: teach_frames,
@@ -305,6 +345,7 @@ pub fn run_trial(
         (sim.time_s(), thin(&samples, SAMPLE_SPACING_M))
     };
     drop(shared);
+    observer.taught(&route, &taught);
     log::debug!(
         "{}: taught {} segments from {teach_frames} frames in {teach_time_s:.1} s simulated",
         spec.name,
@@ -359,6 +400,7 @@ pub fn run_trial(
             stops += 1;
         }
         last_state = d.state;
+        observer.replay_frame(frame, d, &shared.borrow().ground_truth());
         decisions.push(DecisionRow {
             frame: d.frame_index,
             time_s: frame.time_s,
@@ -410,6 +452,7 @@ pub fn run_trial(
         ReplayEnd::StreamEnded | ReplayEnd::Aborted => Outcome::TimedOut,
     };
     let (metrics, errors) = path_metrics(&taught, &replayed);
+    observer.replay_ended(&replayed, &errors);
     let total = loops.as_secs_f64();
     let rendering_s = render_time.get().as_secs_f64();
     let camera_s = camera_time.get().as_secs_f64();
