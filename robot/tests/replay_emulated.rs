@@ -33,15 +33,12 @@ fn timed(dir: &Path) -> TimedCamera {
     timed_with(dir, StopSignal::new())
 }
 
+/// The recorded frames behind the camera watchdog. Its time limits (for opening, and
+/// between frames) are [`PATIENCE`]: these runs are not about a stalled camera, and a
+/// loaded machine may decode a frame late.
 fn timed_with(dir: &Path, stop: StopSignal) -> TimedCamera {
     let dir = dir.to_path_buf();
-    TimedCamera::spawn(
-        move || Ok(recorded(&dir)),
-        Duration::from_secs(2),
-        Duration::from_secs(1),
-        stop,
-    )
-    .unwrap()
+    TimedCamera::spawn(move || Ok(recorded(&dir)), PATIENCE, PATIENCE, stop).unwrap()
 }
 
 /// Teaches on the emulated robot: a scripted operator drives forward at the teaching
@@ -232,8 +229,14 @@ fn the_robot_is_left_safe_when_the_camera_fails_or_hangs() {
                     }
                 })) as Box<dyn Camera>)
             },
-            Duration::from_secs(1),
-            Duration::from_millis(500),
+            PATIENCE,
+            // The hang is what the watchdog must catch; a failing camera must be seen
+            // failing, not mistaken for a late frame.
+            if hang {
+                Duration::from_millis(500)
+            } else {
+                PATIENCE
+            },
             StopSignal::new(),
         )
         .unwrap();
