@@ -1,8 +1,10 @@
 //! The off-screen renderer: the simulated robot's eyes (DESIGN.md "The simulator").
 //!
-//! Per frame: a depth-only pass from the sun into a shadow map, the sky and the lit,
-//! textured, depth-tested world into a floating-point image that covers the lens's
-//! undistorted field (supersampled), then the sensor pass — the lens remap (true
+//! Per frame: a depth-only pass from the sun into a shadow map (skipped while the sun,
+//! the occluders and the map's centre stay put), the lit, textured, depth-tested world
+//! (back faces culled; cloud shade looked up in a field baked once) and the sky into an
+//! sRGB-encoded 8-bit image that covers the lens's undistorted field (supersampled),
+//! then the sensor pass — the lens remap (true
 //! inverse distortion on the GPU), pixel-area integration, vignetting, gain, noise,
 //! gamma, 8-bit clipping — and a read-back of gray (for the navigator, paper §III) and
 //! RGB (for viewing). GPU resources are made once; a frame only writes uniforms.
