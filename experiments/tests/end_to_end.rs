@@ -57,11 +57,36 @@ fn tiny_trial_replays_to_the_end_of_the_taught_path_with_small_error() {
         "{:?}",
         result.errors[0]
     );
-    assert!(m.max_error_m < 0.15, "max error {} m", m.max_error_m);
-    // Where it comes to rest: the 5 cm start offset, plus the stop after the last
-    // milestone (0.2 m/s × 0.1 s latency + 0.2² / (2 × 0.3 m/s²) ≈ 0.09 m of coasting,
-    // which can carry it past the taught end).
-    assert!(m.final_error_m < 0.15, "final error {} m", m.final_error_m);
+    // Stayed on the path: the sideways distance from the taught line, all the way, stays
+    // within the 5 cm start offset plus what the votes let it weave. (The distance to the
+    // taught path also grows past its end, which is the stop's business, checked next.)
+    let (a, b) = (
+        result.taught.first().unwrap(),
+        result.taught.last().unwrap(),
+    );
+    let len = (b.x_m - a.x_m).hypot(b.y_m - a.y_m);
+    let (ux, uy) = ((b.x_m - a.x_m) / len, (b.y_m - a.y_m) / len);
+    let sideways = |p: &qualnav_experiments::metrics::PoseSample| {
+        (ux * (p.y_m - a.y_m) - uy * (p.x_m - a.x_m)).abs()
+    };
+    let max_sideways = result.replayed.iter().map(sideways).fold(0.0, f64::max);
+    let rest = result.replayed.last().unwrap();
+    println!(
+        "max sideways {max_sideways:.3} m, at rest {:.3} m sideways, {:.3} m from the taught end; max error to the path {:.3} m",
+        sideways(rest),
+        m.final_to_taught_end_m,
+        m.max_error_m
+    );
+    assert!(max_sideways < 0.15, "max sideways error {max_sideways} m");
+    assert!(
+        sideways(rest) < 0.15,
+        "came to rest {} m to the side",
+        sideways(rest)
+    );
+    // Where it comes to rest along the path: the last milestone is declared at least 2
+    // frames after its MSE minimum, later when the level is noisy (a rise must stand out
+    // of the noise), then comes the stop (0.2 m/s × 0.1 s latency + 0.2² / (2 × 0.3 m/s²)
+    // ≈ 0.09 m of coasting), which can carry it past the taught end.
     assert!(
         m.final_to_taught_end_m < 0.3,
         "ended {} m from the taught end",
