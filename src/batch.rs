@@ -231,6 +231,7 @@ fn run_one_trial(
         );
     }
     let m = &result.metrics;
+    let [paper_max, paper_final] = result.paper.errors_text();
     eprintln!(
         "{}: {} ({}/{} segments, {} stops), max error {:.3} m, final {:.3} m, {:.0} % < 0.2 m; paper: {} max {} final {}; {:.0} s wall -> {}",
         result.name,
@@ -241,19 +242,9 @@ fn run_one_trial(
         m.max_error_m,
         m.final_error_m,
         100.0 * m.share_below_0_2_m,
-        if result.paper.outcome.is_empty() {
-            "—"
-        } else {
-            &result.paper.outcome
-        },
-        result
-            .paper
-            .max_error_m
-            .map_or("—".into(), |v| format!("{v} m")),
-        result
-            .paper
-            .final_error_m
-            .map_or("—".into(), |v| format!("{v} m")),
+        result.paper.outcome_text(),
+        paper_max,
+        paper_final,
         result.wall.total_s,
         dir.display()
     );

@@ -373,6 +373,7 @@ impl Recorder {
     /// checked) and renames it into place. Returns the file written, if any.
     pub fn finish(mut self, result: &TrialResult) -> Result<Option<PathBuf>, RecordingError> {
         let m = &result.metrics;
+        let [paper_max, paper_final] = result.paper.errors_text();
         let summary = format!(
             "# {}\n\n{}\n\n- outcome: **{}** ({}/{} segments, {} stops)\n- max error {:.3} m, final {:.3} m, {:.0} % of the path within 0.2 m, progress {:.0} %\n- paper: {} (max {}, final {})\n- frames: teach {}, replay {}\n- scene `{}`, camera `{}`, renderer {}\n",
             result.name,
@@ -385,19 +386,9 @@ impl Recorder {
             m.final_error_m,
             100.0 * m.share_below_0_2_m,
             100.0 * m.progress,
-            if result.paper.outcome.is_empty() {
-                "—"
-            } else {
-                &result.paper.outcome
-            },
-            result
-                .paper
-                .max_error_m
-                .map_or("—".into(), |v| format!("{v} m")),
-            result
-                .paper
-                .final_error_m
-                .map_or("—".into(), |v| format!("{v} m")),
+            result.paper.outcome_text(),
+            paper_max,
+            paper_final,
             result.teach.frames,
             result.replay.frames,
             result.scene,

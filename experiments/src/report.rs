@@ -538,11 +538,7 @@ pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
     let _ = writeln!(
         s,
         "| outcome | {} | **{}** ({}/{} segments, {} stops) |",
-        if p.outcome.is_empty() {
-            "—"
-        } else {
-            &p.outcome
-        },
+        p.outcome_text(),
         r.replay.outcome.as_str(),
         r.replay.segments_reached,
         r.replay.segments,
@@ -650,11 +646,7 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
                     r.name,
                     r.name,
                     m.taught_length_m,
-                    if p.outcome.is_empty() {
-                        "—"
-                    } else {
-                        &p.outcome
-                    },
+                    p.outcome_text(),
                     opt(p.max_error_m, ""),
                     opt(p.final_error_m, ""),
                     p.share_below_0_2_m
@@ -680,11 +672,7 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
                 let _ = writeln!(
                     s,
                     "| {name} | — | {} | {} / {} / — | **not run** | — | — | — | — | — | — | — | — |",
-                    if paper.outcome.is_empty() {
-                        "—"
-                    } else {
-                        &paper.outcome
-                    },
+                    paper.outcome_text(),
                     opt(paper.max_error_m, ""),
                     opt(paper.final_error_m, ""),
                 );

@@ -75,6 +75,22 @@ pub struct PaperResult {
     pub source: String,
 }
 
+impl PaperResult {
+    /// The paper's outcome, or "—" where it gives none.
+    pub fn outcome_text(&self) -> &str {
+        if self.outcome.is_empty() {
+            "—"
+        } else {
+            &self.outcome
+        }
+    }
+
+    /// The paper's maximum and final error as "0.35 m", or "—" where it gives none.
+    pub fn errors_text(&self) -> [String; 2] {
+        [self.max_error_m, self.final_error_m].map(|v| v.map_or("—".into(), |v| format!("{v} m")))
+    }
+}
+
 /// The camera: a preset of the simulator's camera model plus the few fields a trial may
 /// change.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
