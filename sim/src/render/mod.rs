@@ -1,10 +1,11 @@
 //! The off-screen renderer: the simulated robot's eyes (DESIGN.md "The simulator").
 //!
-//! Per frame: a depth-only pass from the sun into a shadow map (skipped while the sun,
-//! the occluders and the map's centre stay put), the lit, textured, depth-tested world
-//! (back faces culled; cloud shade looked up in a field baked once) and the sky into an
-//! sRGB-encoded 8-bit image that covers the lens's undistorted field (supersampled),
-//! then the sensor pass — the lens remap (true
+//! Per frame: a depth-only pass from the sun into a shadow map, drawn only in the window
+//! that holds what the camera sees within 30 m and skipped while the sun, the occluders
+//! and that window stay put; the lit, textured, depth-tested world (back faces culled;
+//! cloud shade looked up in a field baked once) and the sky into an sRGB-encoded 8-bit
+//! image that covers the lens's undistorted field (supersampled); then the sensor
+//! pass — the lens remap (true
 //! inverse distortion on the GPU), pixel-area integration, vignetting, gain, noise,
 //! gamma, 8-bit clipping — and a read-back of gray (for the navigator, paper §III) and
 //! RGB (for viewing). GPU resources are made once; a frame only writes uniforms.
@@ -13,6 +14,7 @@ mod cull;
 pub mod geometry;
 mod gpu;
 
+use std::f64::consts::PI;
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -71,6 +73,17 @@ const SHADOW_HALF_M: f64 = 30.0;
 const SHADOW_STEP_M: f64 = 64.0 * 2.0 * SHADOW_HALF_M / SHADOW_SIZE as f64;
 /// Depth range of the sun's orthographic view, metres.
 const SHADOW_DEPTH_M: f64 = 400.0;
+/// Surfaces farther than this from the camera (horizontally) get no sun shadows,
+/// metres. The sun's pass draws only the window of the map that holds the receivers
+/// within this range in view (`shadow_window`): on Mesa's software rasterisers its
+/// cost is the casters' area in the sun's view, and the buildings around a parking lot
+/// fill most of the 60 m map. At 30 m a map texel (5.9 cm) is 0.11° of a webcam's
+/// view, a fifth of a pixel: the shadows left out beyond are a few pixels wide.
+const SHADOW_RANGE_M: f64 = 30.0;
+/// The window is cut to whole tiles of llvmpipe's rasteriser (64 texels), which
+/// skips the tiles outside the scissor, and so that a robot driving on keeps the same
+/// window, and with it the map, for many frames.
+const SHADOW_TILE: u32 = 64;
 /// The cloud field is baked once into a tileable texture `CLOUD_PERIOD_CELLS` cloud
 /// sizes across, `CLOUD_TEXELS` texels a side (0.6 m a texel for 40 m clouds: finer
 /// than the soft edge of a cloud shadow, so bilinear filtering keeps its shape).
@@ -138,6 +151,42 @@ fn pose_to_mat(p: &Pose3) -> Mat4 {
 }
 
 /// Column-major f32, as WGSL's `mat4x4` reads it.
+/// Lowest and highest point of the static world and of every occluder on its path,
+/// metres.
+fn receiver_heights(world: &geometry::WorldMesh, occluders: &[Occluder]) -> [f64; 2] {
+    let mut z = [f64::INFINITY, f64::NEG_INFINITY];
+    let mut take = |v: f64| {
+        z[0] = z[0].min(v);
+        z[1] = z[1].max(v);
+    };
+    world
+        .statics
+        .iter()
+        .for_each(|v| take(v.position[2] as f64));
+    for (mesh, occ) in world.occluders.iter().zip(occluders) {
+        mesh.iter()
+            .for_each(|v| take(occ.z_m + v.position[2] as f64));
+    }
+    if z[0] > z[1] { [0.0, 0.0] } else { z }
+}
+
+/// The sun's clip space narrowed to the shadow map's `window` of texels (for culling
+/// the casters the window can hold): the window's edges become the clip volume's.
+fn window_clip_from_world(light_view_proj: &Mat4, window: [u32; 4]) -> Mat4 {
+    let n = SHADOW_SIZE as f64;
+    let [x0, y0, x1, y1] = window.map(|v| v as f64);
+    // Texel x = (clip x + 1) n / 2; texel y = (1 − clip y) n / 2.
+    let (cx, hx) = ((x0 + x1) / n - 1.0, (x1 - x0) / n);
+    let (cy, hy) = (1.0 - (y0 + y1) / n, (y1 - y0) / n);
+    let mut m = *light_view_proj;
+    // The sun's view is orthographic: its last row is (0, 0, 0, 1).
+    for (row, c, h) in [(0, cx, hx), (1, cy, hy)] {
+        m[row] = m[row].map(|v| v / h);
+        m[row][3] -= c / h;
+    }
+    m
+}
+
 fn to_gpu(m: &Mat4) -> [[f32; 4]; 4] {
     let mut c = [[0.0f32; 4]; 4];
     for (i, row) in m.iter().enumerate() {
@@ -224,6 +273,15 @@ fn interpolate(a: &Pose3, b: &Pose3, f: f64) -> Pose3 {
     )
 }
 
+/// What a drawn shadow map depends on: the sun's matrix, the window drawn, and every
+/// occluder's pose.
+#[derive(Clone, Debug, PartialEq)]
+struct ShadowKey {
+    light_view_proj: [[f32; 4]; 4],
+    window: [u32; 4],
+    occluders: Vec<[[f32; 4]; 4]>,
+}
+
 /// Off-screen renderer of one scene through one camera model.
 pub struct Renderer {
     gpu: Arc<Gpu>,
@@ -271,9 +329,11 @@ pub struct Renderer {
 
     gain: f64,
     previous: Option<(f64, Pose3)>,
-    /// What the shadow map now holds: the sun's matrix and every occluder's pose in it.
-    /// A frame with the same key draws nothing new into it, so it keeps it.
-    shadow_key: Option<Vec<[[f32; 4]; 4]>>,
+    /// What the shadow map now holds. A frame with the same key draws nothing new into
+    /// it, so it keeps it.
+    shadow_key: Option<ShadowKey>,
+    /// Lowest and highest point of anything that can receive a shadow, metres.
+    receiver_z_m: [f64; 2],
     /// Triangles in the world's static geometry plus occluders.
     pub triangles: usize,
     /// Static objects drawn with a texture.
@@ -898,6 +958,7 @@ impl Renderer {
             gain: camera.exposure_gain,
             previous: None,
             shadow_key: None,
+            receiver_z_m: receiver_heights(&world, &scene.occluders),
             triangles,
             textured_objects: world.textured_objects,
             gpu,
@@ -995,7 +1056,11 @@ impl Renderer {
         let weight = (self.gain / k as f64) as f32;
 
         let light_view_proj = self.light_matrix(&light, &world_from_camera);
-        let mut shadow_key = vec![to_gpu(&light_view_proj)];
+        let mut shadow_key = ShadowKey {
+            light_view_proj: to_gpu(&light_view_proj),
+            window: self.shadow_window(&light_view_proj, &world_from_camera),
+            occluders: Vec::with_capacity(self.occluders.len()),
+        };
         let align = self.globals_stride();
         for (s, (t, pose)) in poses.iter().enumerate() {
             let globals = self.globals(&light, *t, pose, &light_view_proj, weight);
@@ -1010,7 +1075,7 @@ impl Renderer {
                 let slot = 1 + s * self.occluders.len() + o;
                 let model = to_gpu(&pose_to_mat(&m));
                 if s == k - 1 {
-                    shadow_key.push(model);
+                    shadow_key.occluders.push(model);
                 }
                 self.gpu.queue.write_buffer(
                     &self.model_buffer,
@@ -1036,7 +1101,8 @@ impl Renderer {
                 label: Some("frame"),
             });
         // The sun's view at the current time (sub-frame k - 1), drawn only when it
-        // changed: the sun moved, an occluder moved, or the map's centre stepped on.
+        // changed: the sun moved, an occluder moved, or the map's centre or window
+        // stepped on. Only the window is drawn; the rest stays cleared (lit).
         let shadow_fresh = self.shadow_key.as_ref() == Some(&shadow_key);
         if !shadow_fresh {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -1054,9 +1120,14 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.shadow_pipeline);
-            let casters = self.visible_ranges(&light_view_proj, true);
-            self.draw_geometry(&mut pass, k - 1, (k - 1) as u32 * align as u32, &casters);
+            let [x0, y0, x1, y1] = shadow_key.window;
+            if x1 > x0 && y1 > y0 {
+                pass.set_pipeline(&self.shadow_pipeline);
+                pass.set_scissor_rect(x0, y0, x1 - x0, y1 - y0);
+                let window_clip = window_clip_from_world(&light_view_proj, shadow_key.window);
+                let casters = self.visible_ranges(&window_clip, true);
+                self.draw_geometry(&mut pass, k - 1, (k - 1) as u32 * align as u32, &casters);
+            }
         }
         for (s, (_, pose)) in poses.iter().enumerate() {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -1272,6 +1343,64 @@ impl Renderer {
             ],
             [0.0, 0.0, 0.0, 1.0],
         ]
+    }
+
+    /// The texels of the sun's map, `[x0, y0, x1, y1)`, that hold every point the camera
+    /// at `world_from_camera` can see within `SHADOW_RANGE_M`: the sector of ground its
+    /// view spans (from the azimuths of the render's corner rays) out to that range, at
+    /// every height a receiver has, seen from the sun; cut outward to whole tiles.
+    fn shadow_window(&self, light_view_proj: &Mat4, world_from_camera: &Pose3) -> [u32; 4] {
+        let r = &world_from_camera.rotation;
+        let c = world_from_camera.translation_m;
+        let azimuth_of = |x: f64, y: f64| {
+            let d = [
+                r[0][0] * x + r[0][1] * y + r[0][2],
+                r[1][0] * x + r[1][1] * y + r[1][2],
+            ];
+            (d[0].hypot(d[1]) > 1e-3).then(|| d[1].atan2(d[0]))
+        };
+        let [tx, ty] = self.tan_half_fields();
+        let corners = [(-tx, -ty), (tx, -ty), (-tx, ty), (tx, ty)];
+        // Centre azimuth and half-angle of the sector; the whole circle when the view
+        // looks (nearly) straight up or down.
+        let sector = azimuth_of(0.0, 0.0).and_then(|mid| {
+            let mut half = 0.0f64;
+            for (x, y) in corners {
+                let az = azimuth_of(x, y)?;
+                let off = (az - mid + PI).rem_euclid(2.0 * PI) - PI;
+                half = half.max(off.abs());
+            }
+            // A margin for the rays between the corners.
+            let half = half + 2f64.to_radians();
+            (half < 0.45 * PI).then_some((mid, half))
+        });
+        let (mid, half) = sector.unwrap_or((0.0, PI));
+        // The sector's arc by chords that lie outside it.
+        let steps = (2.0 * half / 10f64.to_radians()).ceil().max(1.0);
+        let step = 2.0 * half / steps;
+        let reach = SHADOW_RANGE_M / (step / 2.0).cos();
+        let mut ground = vec![[c[0], c[1]]];
+        for i in 0..=steps as usize {
+            let a = mid - half + step * i as f64;
+            ground.push([c[0] + reach * a.cos(), c[1] + reach * a.sin()]);
+        }
+        let n = SHADOW_SIZE as f64;
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for [x, y] in ground {
+            for z in self.receiver_z_m {
+                let p = [x, y, z, 1.0];
+                let row = |k: usize| (0..4).map(|j| light_view_proj[k][j] * p[j]).sum::<f64>();
+                let texel = [(row(0) * 0.5 + 0.5) * n, (0.5 - row(1) * 0.5) * n];
+                for k in 0..2 {
+                    lo[k] = lo[k].min(texel[k]);
+                    hi[k] = hi[k].max(texel[k]);
+                }
+            }
+        }
+        let tile = SHADOW_TILE as f64;
+        let down = |v: f64| ((v / tile).floor() * tile).clamp(0.0, n) as u32;
+        let up = |v: f64| ((v / tile).ceil() * tile).clamp(0.0, n) as u32;
+        [down(lo[0]), down(lo[1]), up(hi[0]), up(hi[1])]
     }
 
     /// Tangents of the perspective render's half fields of view, horizontal and vertical.
@@ -1570,6 +1699,78 @@ mod tests {
             cloud_cover_texels(Some(&clouds(0.5, 11)))
         );
         assert!(cloud_cover_texels(None).iter().all(|&c| c == 0));
+    }
+
+    /// Every point the camera sees within `SHADOW_RANGE_M`, at any height a receiver
+    /// has, lies in the window of the sun's map that is drawn, whichever way the camera
+    /// looks; and the culling matrix of the window is the sun's view cut to it.
+    #[test]
+    fn shadow_window_holds_every_receiver_in_range() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/parking_lot.toml");
+        let scene = Scene::load(path).expect("parking lot world");
+        let r = Renderer::new(&scene, &CameraModel::webcam()).expect("renderer");
+        let light = r.lighting.at(0.0);
+        let [tx, ty] = r.tan_half_fields();
+        let [z_lo, z_hi] = r.receiver_z_m;
+        assert!(z_lo < 0.0 && z_hi > 10.0, "{z_lo}..{z_hi}");
+        let n = SHADOW_SIZE as f64;
+        let mut checked = 0;
+        for (x, y) in [(-10.0, 0.0), (12.0, 3.0), (30.0, -20.0)] {
+            for yaw in (0..360).step_by(15) {
+                let robot = Pose3::from_ground(x, y, yaw as f64);
+                let cam = robot.compose(&r.camera.mount.robot_from_camera());
+                let light_vp = r.light_matrix(&light, &cam);
+                let window = r.shadow_window(&light_vp, &cam);
+                let [x0, y0, x1, y1] = window;
+                let area = ((x1 - x0) * (y1 - y0)) as f64;
+                assert!(area < 0.6 * n * n, "yaw {yaw}: window {window:?}");
+                let cull = window_clip_from_world(&light_vp, window);
+                let (c, rot) = (cam.translation_m, cam.rotation);
+                for i in 0..=16 {
+                    for j in 0..=12 {
+                        let d = [
+                            tx * (i as f64 / 8.0 - 1.0),
+                            ty * (j as f64 / 6.0 - 1.0),
+                            1.0,
+                        ];
+                        let dir: [f64; 3] =
+                            std::array::from_fn(|k| (0..3).map(|m| rot[k][m] * d[m]).sum());
+                        for z in [z_lo, 0.0, 2.0, (z_lo + z_hi) / 2.0, z_hi] {
+                            let t = (z - c[2]) / dir[2];
+                            let p: [f64; 3] = std::array::from_fn(|k| c[k] + t * dir[k]);
+                            let range = (p[0] - c[0]).hypot(p[1] - c[1]);
+                            if !(t > 0.0 && range <= SHADOW_RANGE_M) {
+                                continue;
+                            }
+                            let h = [p[0], p[1], p[2], 1.0];
+                            let row =
+                                |m: &Mat4, k: usize| (0..4).map(|j| m[k][j] * h[j]).sum::<f64>();
+                            let texel = [
+                                (row(&light_vp, 0) * 0.5 + 0.5) * n,
+                                (0.5 - row(&light_vp, 1) * 0.5) * n,
+                            ];
+                            assert!(
+                                (x0 as f64..x1 as f64).contains(&texel[0])
+                                    && (y0 as f64..y1 as f64).contains(&texel[1]),
+                                "yaw {yaw}: {p:?} at texel {texel:?} outside {window:?}"
+                            );
+                            let clip = [row(&cull, 0), row(&cull, 1)];
+                            let want = [
+                                2.0 * (texel[0] - x0 as f64) / (x1 - x0) as f64 - 1.0,
+                                1.0 - 2.0 * (texel[1] - y0 as f64) / (y1 - y0) as f64,
+                            ];
+                            assert!(
+                                (clip[0] - want[0]).abs() < 1e-9
+                                    && (clip[1] - want[1]).abs() < 1e-9,
+                                "{clip:?} vs {want:?}"
+                            );
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 10_000, "{checked} points checked");
     }
 
     /// A kept shadow map must give the very frame a freshly drawn one gives: render a
