@@ -427,6 +427,7 @@ impl Renderer {
                 texture_entry(2, wgpu::TextureSampleType::Depth, d2),
                 sampler_entry(3, wgpu::SamplerBindingType::Comparison),
                 texture_entry(4, filterable, d2),
+                sampler_entry(5, wgpu::SamplerBindingType::Filtering),
             ],
         });
         let sensor_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -773,6 +774,16 @@ impl Renderer {
             },
         );
         let cloud_view = cloud.create_view(&Default::default());
+        // The cloud field has one level: a sampler without mipmap filtering, so the
+        // rasteriser fetches 4 texels, not 8.
+        let cloud_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("cloud cover"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
 
         let target = |label, size: [u32; 2], format, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
@@ -849,6 +860,10 @@ impl Renderer {
                 wgpu::BindGroupEntry {
                     binding: 4,
                     resource: wgpu::BindingResource::TextureView(&cloud_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: wgpu::BindingResource::Sampler(&cloud_sampler),
                 },
             ],
         });

@@ -32,6 +32,7 @@ struct Model {
 @group(2) @binding(3) var shadow_sampler: sampler_comparison;
 // How much of each ground point a cloud covers: one tile of the drifting field.
 @group(2) @binding(4) var cloud_cover: texture_2d<f32>;
+@group(2) @binding(5) var cloud_sampler: sampler;
 
 struct VsIn {
     @location(0) position: vec3<f32>,
@@ -81,7 +82,7 @@ fn cloud_transmission(ground: vec2<f32>) -> f32 {
     }
     // Cloud shadows are cast along the sun ray onto the ground plane.
     let uv = (ground - g.cloud_offset.xy) * g.cloud.y;
-    return 1.0 - g.cloud.z * textureSampleLevel(cloud_cover, albedo_sampler, uv, 0.0).r;
+    return 1.0 - g.cloud.z * textureSampleLevel(cloud_cover, cloud_sampler, uv, 0.0).r;
 }
 
 fn sun_visibility(lp: vec3<f32>, n: vec3<f32>) -> f32 {
