@@ -9,11 +9,16 @@
 //! mostly measures the other processes), and read syscalls per frame, which should be
 //! 0: llvmpipe reloading an evicted shader variant from Mesa's disk cache every frame
 //! (what made lavapipe slow once) shows up there.
+//!
+//! A third case times the issue's reference frame on the same device: a trivial
+//! full-screen shader into 320×240 and its read-back (quoted there as about 1,360 frames/s
+//! on lavapipe and 750 on GL on this machine). This VM's speed drifts by ±15 % between
+//! runs, so the reference says how fast the machine was when the other two ran.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use qualnav_scenes::Scene;
 use qualnav_sim::camera::{CameraModel, Pose3};
-use qualnav_sim::render::Renderer;
+use qualnav_sim::render::{Gpu, Renderer};
 
 /// Pose at frame `i`: down the lane at 0.75 m/s, 30 frames per second. With
 /// `jump`, every other frame stands 8 m on, so the sun's shadow map (kept while the
@@ -91,6 +96,136 @@ fn cpu_profile(renderer: &mut Renderer, label: &str, start: u64, jump: bool) {
     );
 }
 
+/// The reference frame: one full-screen triangle with a trivial shader into a 320×240
+/// RGBA target, copied to a buffer (rows padded to 256 bytes) and mapped for reading.
+struct TrivialFrame {
+    pipeline: wgpu::RenderPipeline,
+    view: wgpu::TextureView,
+    target: wgpu::Texture,
+    readback: wgpu::Buffer,
+}
+
+const TRIVIAL_W: u32 = 320;
+const TRIVIAL_H: u32 = 240;
+const TRIVIAL_ROW_BYTES: u32 = 4 * TRIVIAL_W; // 1280, already a multiple of 256
+
+impl TrivialFrame {
+    fn new(gpu: &Gpu) -> TrivialFrame {
+        let device = &gpu.device;
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("trivial"),
+            source: wgpu::ShaderSource::Wgsl(
+                "@vertex fn vs(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+                    let p = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u)) * 2.0 - 1.0;
+                    return vec4<f32>(p, 0.0, 1.0);
+                }
+                @fragment fn fs(@builtin(position) p: vec4<f32>) -> @location(0) vec4<f32> {
+                    return vec4<f32>(p.x / 320.0, p.y / 240.0, 0.5, 1.0);
+                }"
+                .into(),
+            ),
+        });
+        let format = wgpu::TextureFormat::Rgba8Unorm;
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("trivial"),
+            layout: None,
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: Default::default(),
+            depth_stencil: None,
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs"),
+                compilation_options: Default::default(),
+                targets: &[Some(format.into())],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let target = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("trivial"),
+            size: wgpu::Extent3d {
+                width: TRIVIAL_W,
+                height: TRIVIAL_H,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("trivial read-back"),
+            size: (TRIVIAL_ROW_BYTES * TRIVIAL_H) as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        TrivialFrame {
+            pipeline,
+            view: target.create_view(&Default::default()),
+            target,
+            readback,
+        }
+    }
+
+    /// Draws, reads back, and returns one byte of the frame.
+    fn frame(&self, gpu: &Gpu) -> u8 {
+        let mut encoder = gpu.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("trivial"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.draw(0..3, 0..1);
+        }
+        encoder.copy_texture_to_buffer(
+            self.target.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(TRIVIAL_ROW_BYTES),
+                    rows_per_image: Some(TRIVIAL_H),
+                },
+            },
+            wgpu::Extent3d {
+                width: TRIVIAL_W,
+                height: TRIVIAL_H,
+                depth_or_array_layers: 1,
+            },
+        );
+        gpu.queue.submit([encoder.finish()]);
+        let slice = self.readback.slice(..);
+        slice.map_async(wgpu::MapMode::Read, |r| r.expect("map the read-back"));
+        gpu.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .expect("poll");
+        let byte = slice.get_mapped_range().expect("mapped")[4 * (TRIVIAL_W as usize + 1)];
+        self.readback.unmap();
+        byte
+    }
+}
+
 fn full_frame(c: &mut Criterion) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/parking_lot.toml");
     let scene = Scene::load(path).expect("parking lot world");
@@ -141,6 +276,12 @@ fn full_frame(c: &mut Criterion) {
         },
     );
     cpu_profile(&mut renderer, "shadow every frame", i + 1, true);
+
+    let gpu = renderer.gpu().clone();
+    let trivial = TrivialFrame::new(&gpu);
+    c.bench_function("render/reference_trivial_fullscreen_320x240", |b| {
+        b.iter(|| std::hint::black_box(trivial.frame(&gpu)))
+    });
 }
 
 criterion_group! {
