@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::Args as ClapArgs;
-use qualnav_experiments::report::{self, SummaryRow};
+use qualnav_experiments::report::{self, SeedRuns, SummaryRow};
 use qualnav_experiments::{Progress, QUICK_LENGTH_M, TrialSpec, discover, run_trial};
 
 /// What `--help` says about Rerun recordings (with the `rerun` feature).
@@ -53,6 +53,7 @@ trial's metrics.json appears last.
 Examples:
   qualnav batch                          every experiments/*.toml into results/
   qualnav batch --quick --out /tmp/q     smoke run: each trial cut to its first 3 m
+  qualnav batch --seeds 3 --out /tmp/s   each trial with 3 noise seeds, and how many finished
   qualnav batch experiments/indoor-lab.toml
   qualnav batch --quick --rerun          ... and a Rerun recording per trial (feature rerun)
 
@@ -84,6 +85,12 @@ pub struct Args {
     /// Cut every trial to its first 3 m (a smoke run; not comparable with the paper).
     #[arg(long)]
     quick: bool,
+    /// Run each trial N times with the sensor-noise seeds S, S+1, …, S+N-1 (S: the trial
+    /// file's `seed`), into OUT/<trial>/seed-<seed>/; summary.md then also counts, per
+    /// trial, the seeds that finished. Outdoor trials sit near the edge of failure, so one
+    /// seed is not a verdict.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    seeds: u32,
     /// Record each trial to OUT/<trial>/recording.rrd (Rerun; open with `rerun FILE`).
     #[cfg(feature = "rerun")]
     #[arg(long)]
@@ -331,11 +338,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.trials.clone()
     };
     let specs = load_all(&paths)?;
+    // Each trial once, or once per seed (trial index, the run's spec).
+    let runs: Vec<(usize, TrialSpec)> = specs
+        .iter()
+        .enumerate()
+        .flat_map(|(i, spec)| {
+            (0..args.seeds as u64).map(move |k| {
+                let mut run = spec.clone();
+                if args.seeds > 1 {
+                    run.seed = spec.seed.wrapping_add(k);
+                    run.name = format!("{}/seed-{}", spec.name, run.seed);
+                }
+                (i, run)
+            })
+        })
+        .collect();
     let started = Instant::now();
-    let n = specs.len();
+    let n = runs.len();
     let mut results = Vec::new();
     let mut failed = Vec::new();
-    for (i, spec) in specs.iter().enumerate() {
+    for (i, (_, spec)) in runs.iter().enumerate() {
         let label = format!("[{}/{n}] {}", i + 1, spec.name);
         eprintln!(
             "{label}: {} m, scene {}",
@@ -371,7 +393,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         })
         .collect();
     let wall_s = started.elapsed().as_secs_f64();
-    let summary = report::summary_md(&rows, args.quick, wall_s, &adapter);
+    let mut summary = report::summary_md(&rows, args.quick, wall_s, &adapter);
+    if args.seeds > 1 {
+        let groups: Vec<SeedRuns> = specs
+            .iter()
+            .enumerate()
+            .map(|(i, spec)| SeedRuns {
+                name: spec.name.clone(),
+                paper: spec.paper.clone(),
+                runs: runs
+                    .iter()
+                    .zip(&results)
+                    .filter(|((trial, _), _)| *trial == i)
+                    .map(|((_, run), r)| (run.seed, r.as_ref().map_err(|(_, _, e)| e.as_str())))
+                    .collect(),
+            })
+            .collect();
+        summary.push_str(&report::seeds_md(&groups));
+    }
     let path = args.out.join("summary.md");
     report::write_atomic(&path, summary.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;

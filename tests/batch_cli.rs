@@ -95,6 +95,53 @@ fn batch_on_a_tiny_trial_writes_the_summary_and_every_per_trial_file() {
     assert!(json.contains("\"outcome\": \"finished\""), "{json}");
 }
 
+/// `--seeds 2` runs the trial with the file's seed and the next, each into its own
+/// folder, and the summary counts how many finished; the seeds really differ (the
+/// sensor noise changes the replay's numbers).
+#[test]
+fn batch_with_seeds_runs_every_seed_and_counts_the_finished_ones() {
+    let out = tempfile::tempdir().unwrap();
+    let status = qualnav()
+        .arg("batch")
+        .arg(tiny())
+        .args(["--seeds", "2", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&status.stderr);
+    assert!(status.status.success(), "{stderr}");
+    assert!(stderr.contains("[1/2] tiny/seed-3"), "{stderr}");
+    assert!(stderr.contains("[2/2] tiny/seed-4"), "{stderr}");
+    let metrics: Vec<String> = ["seed-3", "seed-4"]
+        .iter()
+        .map(|s| {
+            std::fs::read_to_string(out.path().join("tiny").join(s).join("metrics.json")).unwrap()
+        })
+        .collect();
+    assert_ne!(metrics[0], metrics[1], "two seeds, two different replays");
+    let summary = std::fs::read_to_string(out.path().join("summary.md")).unwrap();
+    assert!(
+        summary.contains("| [tiny/seed-3](tiny/seed-3/summary.md) |"),
+        "{summary}"
+    );
+    assert!(summary.contains("## Across seeds"), "{summary}");
+    let row = summary
+        .lines()
+        .find(|l| l.starts_with("| tiny | succeeds |"))
+        .unwrap_or_else(|| panic!("no across-seeds row: {summary}"));
+    assert!(
+        row.contains("**2/2**") && row.contains("3: finished") && row.contains("4: finished"),
+        "{row}"
+    );
+    let refused = qualnav()
+        .arg("batch")
+        .arg(tiny())
+        .args(["--seeds", "0"])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+}
+
 #[test]
 fn a_bad_trial_file_is_refused_with_file_line_and_field_and_nothing_is_written() {
     let dir = tempfile::tempdir().unwrap();

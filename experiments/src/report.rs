@@ -17,7 +17,7 @@ use image::{Rgb, RgbImage};
 use qualnav::control::{self, Vote};
 
 use crate::plot::{self, Plot, Series, Style};
-use crate::runner::{DecisionRow, TrialResult};
+use crate::runner::{DecisionRow, Outcome, TrialResult};
 
 /// Why results could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -616,6 +616,57 @@ pub enum SummaryRow<'a> {
     },
 }
 
+/// One trial run with several sensor-noise seeds (`qualnav batch --seeds N`).
+pub struct SeedRuns<'a> {
+    /// The trial's name (its runs are in `<name>/seed-<seed>/`).
+    pub name: String,
+    pub paper: crate::spec::PaperResult,
+    /// Each seed and its run, or why it did not run.
+    pub runs: Vec<(u64, Result<&'a TrialResult, &'a str>)>,
+}
+
+/// The across-seeds section of the summary: per trial, how many seeds finished, and
+/// each seed's outcome, milestones and errors. One run of an outdoor trial is not a
+/// verdict (outcomes move with the sensor noise): this is.
+pub fn seeds_md(groups: &[SeedRuns]) -> String {
+    let mut s = String::from(
+        "\n## Across seeds\n\nThe same trial with different sensor-noise seeds (`qualnav batch --seeds N`; \
+         the seed is the only thing that changes). Per seed: outcome, segments reached, max / final error m.\n\n\
+         | trial | paper: outcome | finished | per seed |\n|---|---|---|---|\n",
+    );
+    for g in groups {
+        let finished = g
+            .runs
+            .iter()
+            .filter(|(_, r)| matches!(r, Ok(r) if r.replay.outcome == Outcome::Finished))
+            .count();
+        let per_seed: Vec<String> = g
+            .runs
+            .iter()
+            .map(|(seed, r)| match r {
+                Ok(r) => format!(
+                    "{seed}: {} {}/{}, {:.2} / {:.2}",
+                    r.replay.outcome.as_str(),
+                    r.replay.segments_reached,
+                    r.replay.segments,
+                    r.metrics.max_error_m,
+                    r.metrics.final_error_m
+                ),
+                Err(_) => format!("{seed}: not run"),
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {} | {} | **{finished}/{}** | {} |",
+            g.name,
+            g.paper.outcome_text(),
+            g.runs.len(),
+            per_seed.join(" · ")
+        );
+    }
+    s
+}
+
 fn opt(v: Option<f64>, unit: &str) -> String {
     v.map(|v| format!("{v:.2}{unit}"))
         .unwrap_or_else(|| "—".into())
@@ -802,6 +853,31 @@ mod tests {
             errors: Vec::new(),
             decisions,
         }
+    }
+
+    /// The across-seeds table counts the finished seeds and lists each seed's run.
+    #[test]
+    fn seeds_table_counts_finished_seeds_and_lists_each_run() {
+        let finished = synthetic(4);
+        let mut lost = synthetic(4);
+        lost.replay.outcome = Outcome::Lost;
+        lost.replay.segments_reached = 2;
+        lost.metrics.max_error_m = 0.734;
+        let groups = [SeedRuns {
+            name: "parking-lot".into(),
+            paper: Default::default(),
+            runs: vec![(1, Ok(&lost)), (2, Ok(&finished)), (3, Err("no adapter"))],
+        }];
+        let md = seeds_md(&groups);
+        let row = md
+            .lines()
+            .find(|l| l.starts_with("| parking-lot |"))
+            .expect("a row for the trial");
+        assert!(row.contains("**1/3**"), "{row}");
+        assert!(
+            row.contains("1: lost 2/4, 0.73 / 0.02 · 2: finished 4/4, 0.10 / 0.02 · 3: not run"),
+            "{row}"
+        );
     }
 
     #[test]
