@@ -333,6 +333,11 @@ impl TrialSpec {
         let mut config = self.nav.replay.clone();
         config.control.forward_speed_mps = self.replay.forward_mps;
         config.control.turn_rate_dps = self.replay.turn_rate_dps;
+        // The simulated person teaches at the trial's speed: the guard against early
+        // milestones can use the taught length (`ReplayConfig::taught_speed_mps`).
+        config
+            .taught_speed_mps
+            .get_or_insert(self.teach.forward_mps);
         config
     }
 

@@ -33,7 +33,9 @@
 //!   clean data this is the literal rule (detected 2 frames after the minimum); with
 //!   noise a rise must stand out of the noise.
 //! - No milestone is declared before the robot has driven the segment for its taught
-//!   duration (`min_segment_fraction` × the route's segment duration, stops not counted):
+//!   duration (`min_segment_fraction` × the route's segment duration, stops not counted;
+//!   when the taught speed is known, `min_segment_length_fraction` of its taught length
+//!   at the replay speed):
 //!   the replay is slower than the teaching (§V), so an earlier rise is noise. Without
 //!   this, each early milestone left the robot a little further short of the next
 //!   segment's first image, never past it, until its features could no longer be found
@@ -124,8 +126,25 @@ pub struct ReplayConfig {
     /// least its taught time to replay; a rise of the error level earlier than that is
     /// a transient (a steering change, a feature slipping and recovering), not the
     /// milestone. Set it below the ratio of replay to teaching speed when replaying faster
-    /// than taught. Default 1.0.
+    /// than taught. Default 1.0. Not used when `taught_speed_mps` is known.
     pub min_segment_fraction: f64,
+    /// With `taught_speed_mps` known, a milestone is not declared before the robot has
+    /// driven this fraction of the segment's taught *length* at its replay speed (taught
+    /// time × taught speed / replay speed). Below 1 because the robot covers less than
+    /// its commanded speed × time while it accelerates and on slopes. Default 0.8:
+    /// measured on the simulated trials that the paper reports as successes, two noise
+    /// seeds each, 0.8 finished 8 of 14 runs, 1.0 finished 6 (ramp-up lost once) and the
+    /// taught-time guard 6; the cost is a later last milestone (the robot stops up to
+    /// 0.25 m further past the end of the path).
+    pub min_segment_length_fraction: f64,
+    /// The forward speed the route was taught at, m/s, when it is known (the simulator
+    /// knows it; a person teaching with a joystick does not). Taught time alone bounds a
+    /// segment's replay from below only by its taught time: at the paper's 40 mm/s replay
+    /// of a 100 mm/s teaching that is 40 % of its length, and every milestone declared that
+    /// early leaves the robot further behind the route (seen: the lab trial with a second
+    /// noise seed, lost at 77/128 as the tracked share of stored features fell to 8/31).
+    /// Default None (the taught-time guard).
+    pub taught_speed_mps: Option<f64>,
     /// While driving, a feature whose frame-to-frame displacement differs from the
     /// median displacement of the tracked features by more than this, pixels, has
     /// slipped to a wrong place and is dropped (as lost). A turn moves every feature by
@@ -193,6 +212,8 @@ impl Default for ReplayConfig {
             acquire_min_ncc: 0.8,
             acquire_search_px: vec![-8.0, 8.0, -16.0, 16.0, -24.0, 24.0],
             min_segment_fraction: 1.0,
+            taught_speed_mps: None,
+            min_segment_length_fraction: 0.8,
             max_motion_deviation_px: 6.0,
             acquire_scan_x_px: 0,
             acquire_scan_y_px: 10,
@@ -413,6 +434,21 @@ impl Replayer {
                 config.max_motion_deviation_px
             )));
         }
+        if let Some(v) = config.taught_speed_mps
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(ReplayError::Config(format!(
+                "taught_speed_mps must be a positive speed, got {v}"
+            )));
+        }
+        if !(config.min_segment_length_fraction.is_finite()
+            && config.min_segment_length_fraction >= 0.0)
+        {
+            return Err(ReplayError::Config(format!(
+                "min_segment_length_fraction must be a non-negative number, got {}",
+                config.min_segment_length_fraction
+            )));
+        }
         if !(config.min_segment_fraction.is_finite() && config.min_segment_fraction >= 0.0) {
             return Err(ReplayError::Config(format!(
                 "min_segment_fraction must be a non-negative number, got {}",
@@ -548,8 +584,7 @@ impl Replayer {
                     self.segment_driven_s += dt_s;
                 }
                 self.track(&pyramid, frame_index, frame.time_s);
-                let min_driven_s =
-                    self.config.min_segment_fraction * self.route.settings.segment_duration_s;
+                let min_driven_s = self.min_driven_s();
                 if self.occlusion_detected() {
                     self.stop(frame.time_s);
                 } else if self.rises >= self.config.milestone_rise_frames
@@ -602,6 +637,20 @@ impl Replayer {
         let decision = self.decision(frame_index, frame.time_s, acquired, milestone);
         self.moving = decision.command != Command::Stop;
         Ok(decision)
+    }
+
+    /// How long the robot must have driven in the current segment before its milestone
+    /// can be declared, seconds (see `min_segment_fraction`).
+    fn min_driven_s(&self) -> f64 {
+        match self.config.taught_speed_mps {
+            Some(taught_mps) => {
+                let seg = &self.route.segments[self.segment];
+                let taught_s = seg.milestone_time_s - seg.first_time_s;
+                let replay_mps = self.config.control.forward_speed_mps;
+                self.config.min_segment_length_fraction * taught_s * taught_mps / replay_mps
+            }
+            None => self.config.min_segment_fraction * self.route.settings.segment_duration_s,
+        }
     }
 
     fn enter_segment(&mut self, segment: usize) {

@@ -240,3 +240,36 @@ fn features_slipping_to_a_wrong_place_are_dropped_not_taken_for_the_milestone() 
         "keeping the slipped features should end segment {SEGMENT} early: {milestones:?}"
     );
 }
+
+#[test]
+fn knowing_the_taught_speed_the_guard_spans_the_taught_length() {
+    // Replaying at 0.4× the teaching speed, the taught time of a segment is 40 % of its
+    // length: the taught-time guard lets a transient at 55 % of the segment end it early.
+    // Given the taught speed, the guard spans the taught length at the replay speed, and
+    // the milestone is taken where it was taught. Slip rejection is off, as above.
+    let scene = Scene::default();
+    let route = teach(&taught_frames(&scene));
+    let (frames, poses) = slow_replay(&scene);
+    let start = frame_at(taught_z_m(&route, SEGMENT - 1));
+    let segment_frames = frame_at(taught_z_m(&route, SEGMENT)) - start;
+    let from = start + segment_frames * 55 / 100;
+    let by_time = ReplayConfig {
+        max_motion_deviation_px: 0.0,
+        control: qualnav::control::ControlConfig {
+            forward_speed_mps: SLOW * SPEED_MPS,
+            ..Default::default()
+        },
+        ..ReplayConfig::default()
+    };
+    let by_length = ReplayConfig {
+        taught_speed_mps: Some(SPEED_MPS),
+        ..by_time.clone()
+    };
+    let guarded = replay_with_slips(&route, by_length, &frames, from, from + 10);
+    assert_all_near(&route, &poses, &guarded);
+    let (milestones, _) = replay_with_slips(&route, by_time, &frames, from, from + 10);
+    assert!(
+        taken_early(&route, &poses, &milestones),
+        "with the taught-time guard the transient should end segment {SEGMENT} early: {milestones:?}"
+    );
+}
