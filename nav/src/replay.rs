@@ -78,6 +78,21 @@ use crate::image::{FloatImage, GrayImage, Pyramid};
 use crate::klt::{KltConfig, LostReason, Point, Track, TrackStatus, track_features};
 use crate::route::{Route, RouteError};
 
+/// A configuration value that must be a finite number ≥ 0.
+fn non_negative<T: Copy + Into<f64> + std::fmt::Display>(
+    name: &str,
+    value: T,
+) -> Result<(), ReplayError> {
+    let v: f64 = value.into();
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ReplayError::Config(format!(
+            "{name} must be a non-negative number, got {value}"
+        )))
+    }
+}
+
 /// Replay parameters; `Default` gives the paper's values where it has them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -428,31 +443,21 @@ impl Replayer {
             ("acquire_fraction", config.acquire_fraction),
             ("resume_fraction", config.resume_fraction),
         ];
-        if !(config.max_motion_deviation_px.is_finite() && config.max_motion_deviation_px >= 0.0) {
-            return Err(ReplayError::Config(format!(
-                "max_motion_deviation_px must be a non-negative number, got {}",
-                config.max_motion_deviation_px
-            )));
-        }
+        non_negative("max_motion_deviation_px", config.max_motion_deviation_px)?;
+        non_negative(
+            "min_segment_length_fraction",
+            config.min_segment_length_fraction,
+        )?;
+        non_negative("min_segment_fraction", config.min_segment_fraction)?;
+        non_negative(
+            "acquire_consensus_tolerance_px",
+            config.acquire_consensus_tolerance_px,
+        )?;
         if let Some(v) = config.taught_speed_mps
             && !(v.is_finite() && v > 0.0)
         {
             return Err(ReplayError::Config(format!(
                 "taught_speed_mps must be a positive speed, got {v}"
-            )));
-        }
-        if !(config.min_segment_length_fraction.is_finite()
-            && config.min_segment_length_fraction >= 0.0)
-        {
-            return Err(ReplayError::Config(format!(
-                "min_segment_length_fraction must be a non-negative number, got {}",
-                config.min_segment_length_fraction
-            )));
-        }
-        if !(config.min_segment_fraction.is_finite() && config.min_segment_fraction >= 0.0) {
-            return Err(ReplayError::Config(format!(
-                "min_segment_fraction must be a non-negative number, got {}",
-                config.min_segment_fraction
             )));
         }
         for (name, value) in fractions {
@@ -461,14 +466,6 @@ impl Replayer {
                     "{name} must lie in [0, 1], got {value}"
                 )));
             }
-        }
-        if !(config.acquire_consensus_tolerance_px.is_finite()
-            && config.acquire_consensus_tolerance_px >= 0.0)
-        {
-            return Err(ReplayError::Config(format!(
-                "acquire_consensus_tolerance_px must be a non-negative number, got {}",
-                config.acquire_consensus_tolerance_px
-            )));
         }
         if !(-1.0..=1.0).contains(&config.acquire_consensus_min_ncc) {
             return Err(ReplayError::Config(format!(
