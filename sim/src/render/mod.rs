@@ -1,14 +1,14 @@
 //! The off-screen renderer: the simulated robot's eyes (DESIGN.md "The simulator").
 //!
 //! Per frame: a depth-only pass from the sun into a shadow map, drawn only in the window
-//! that holds what the camera sees within 30 m and skipped while the sun, the occluders
-//! and that window stay put; the lit, textured, depth-tested world (back faces culled;
-//! cloud shade looked up in a field baked once) and the sky into an sRGB-encoded 8-bit
-//! image that covers the lens's undistorted field (supersampled); then the sensor
-//! pass — the lens remap (true
-//! inverse distortion on the GPU), pixel-area integration, vignetting, gain, noise,
-//! gamma, 8-bit clipping — and a read-back of gray (for the navigator, paper §III) and
-//! RGB (for viewing). GPU resources are made once; a frame only writes uniforms.
+//! that holds what the camera sees within 30 m (into a texture of about the window's
+//! size) and skipped while the sun, the occluders and that window stay put; the lit,
+//! textured, depth-tested world (back faces culled; cloud shade looked up in a field
+//! baked once) and the sky into an sRGB-encoded 8-bit image that covers the lens's
+//! undistorted field (supersampled); then the sensor pass — the lens remap (true inverse
+//! distortion on the GPU), pixel-area integration, vignetting, gain, noise, gamma, 8-bit
+//! clipping — and a read-back of gray (for the navigator, paper §III) and RGB (for
+//! viewing). GPU resources are made once; a frame only writes uniforms.
 
 mod cull;
 pub mod geometry;
@@ -84,6 +84,11 @@ const SHADOW_RANGE_M: f64 = 30.0;
 /// skips the tiles outside the scissor, and so that a robot driving on keeps the same
 /// window, and with it the map, for many frames.
 const SHADOW_TILE: u32 = 64;
+/// The map is drawn into a texture just large enough for the window (its sides rounded
+/// up to this many texels, so that a handful of sizes serve every view): the sun's pass
+/// clears its whole target, and on llvmpipe clearing the full 1024² map cost more than
+/// drawing the window (4 MB of depth a frame; a webcam's window is at most 640 × 640).
+const SHADOW_TARGET_STEP: u32 = 128;
 /// The cloud field is baked once into a tileable texture `CLOUD_PERIOD_CELLS` cloud
 /// sizes across, `CLOUD_TEXELS` texels a side (0.6 m a texel for 40 m clouds: finer
 /// than the soft edge of a cloud shadow, so bilinear filtering keeps its shape).
@@ -170,8 +175,9 @@ fn receiver_heights(world: &geometry::WorldMesh, occluders: &[Occluder]) -> [f64
     if z[0] > z[1] { [0.0, 0.0] } else { z }
 }
 
-/// The sun's clip space narrowed to the shadow map's `window` of texels (for culling
-/// the casters the window can hold): the window's edges become the clip volume's.
+/// The sun's clip space narrowed to a `window` of the shadow map's texels: the window's
+/// edges become the clip volume's. Used to cull the casters a window can hold, and as
+/// the clip space of the texture that holds the window (`ShadowTarget`).
 fn window_clip_from_world(light_view_proj: &Mat4, window: [u32; 4]) -> Mat4 {
     let n = SHADOW_SIZE as f64;
     let [x0, y0, x1, y1] = window.map(|v| v as f64);
@@ -185,6 +191,30 @@ fn window_clip_from_world(light_view_proj: &Mat4, window: [u32; 4]) -> Mat4 {
         m[row][3] -= c / h;
     }
     m
+}
+
+/// A 2D texture of one level, to render into or sample.
+fn target_texture(
+    device: &wgpu::Device,
+    label: &str,
+    size: [u32; 2],
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+) -> wgpu::Texture {
+    device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width: size[0],
+            height: size[1],
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
+    })
 }
 
 fn to_gpu(m: &Mat4) -> [[f32; 4]; 4] {
@@ -282,6 +312,56 @@ struct ShadowKey {
     occluders: Vec<[[f32; 4]; 4]>,
 }
 
+/// A depth texture that holds the sun's map for windows of up to its size, and the
+/// material bind group that samples it.
+struct ShadowTarget {
+    size: [u32; 2],
+    view: wgpu::TextureView,
+    material_bind: wgpu::BindGroup,
+}
+
+/// What a material bind group is made of besides the shadow map.
+struct MaterialParts {
+    layout: wgpu::BindGroupLayout,
+    albedo_view: wgpu::TextureView,
+    albedo_sampler: wgpu::Sampler,
+    shadow_sampler: wgpu::Sampler,
+    cloud_view: wgpu::TextureView,
+    cloud_sampler: wgpu::Sampler,
+}
+
+impl MaterialParts {
+    fn bind_group(
+        &self,
+        device: &wgpu::Device,
+        shadow_view: &wgpu::TextureView,
+    ) -> wgpu::BindGroup {
+        let view = wgpu::BindingResource::TextureView;
+        let sampler = wgpu::BindingResource::Sampler;
+        let resources = [
+            view(&self.albedo_view),
+            sampler(&self.albedo_sampler),
+            view(shadow_view),
+            sampler(&self.shadow_sampler),
+            view(&self.cloud_view),
+            sampler(&self.cloud_sampler),
+        ];
+        let entries: Vec<_> = resources
+            .into_iter()
+            .enumerate()
+            .map(|(binding, resource)| wgpu::BindGroupEntry {
+                binding: binding as u32,
+                resource,
+            })
+            .collect();
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("material"),
+            layout: &self.layout,
+            entries: &entries,
+        })
+    }
+}
+
 /// Off-screen renderer of one scene through one camera model.
 pub struct Renderer {
     gpu: Arc<Gpu>,
@@ -308,7 +388,7 @@ pub struct Renderer {
     model_buffer: wgpu::Buffer,
     model_bind: wgpu::BindGroup,
     model_stride: u64,
-    material_bind: wgpu::BindGroup,
+    material: MaterialParts,
     sensor_buffer: wgpu::Buffer,
     sensor_bind: wgpu::BindGroup,
 
@@ -319,7 +399,10 @@ pub struct Renderer {
     ground_chunks: Vec<cull::Chunk>,
     occluder_vertices: Vec<(wgpu::Buffer, u32)>,
 
-    shadow_view: wgpu::TextureView,
+    /// Shadow-map textures by size, made when a window first needs one.
+    shadow_targets: Vec<ShadowTarget>,
+    /// The target that holds the map `shadow_key` describes.
+    shadow_current: usize,
     hdr_view: wgpu::TextureView,
     depth_view: wgpu::TextureView,
     output: wgpu::Texture,
@@ -785,31 +868,10 @@ impl Renderer {
             ..Default::default()
         });
 
-        let target = |label, size: [u32; 2], format, usage| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d {
-                    width: size[0],
-                    height: size[1],
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
+        let target =
+            |label, size, format, usage| target_texture(device, label, size, format, usage);
         let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
         let sampled = wgpu::TextureUsages::TEXTURE_BINDING;
-        let shadow = target(
-            "shadow",
-            [SHADOW_SIZE, SHADOW_SIZE],
-            DEPTH_FORMAT,
-            attach | sampled,
-        );
-        let shadow_view = shadow.create_view(&Default::default());
         let shadow_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("shadow"),
             mag_filter: wgpu::FilterMode::Linear,
@@ -837,36 +899,14 @@ impl Renderer {
             mapped_at_creation: false,
         });
 
-        let material_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("material"),
-            layout: &material_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: wgpu::BindingResource::TextureView(&albedo_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::Sampler(&albedo_sampler),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: wgpu::BindingResource::TextureView(&shadow_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: wgpu::BindingResource::Sampler(&shadow_sampler),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: wgpu::BindingResource::TextureView(&cloud_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: wgpu::BindingResource::Sampler(&cloud_sampler),
-                },
-            ],
-        });
+        let material = MaterialParts {
+            layout: material_layout,
+            albedo_view,
+            albedo_sampler,
+            shadow_sampler,
+            cloud_view,
+            cloud_sampler,
+        };
         let sensor_buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("sensor"),
             size: std::mem::size_of::<SensorUniform>() as u64,
@@ -956,14 +996,15 @@ impl Renderer {
             model_buffer,
             model_bind,
             model_stride,
-            material_bind,
+            material,
             sensor_buffer,
             sensor_bind,
             caster_chunks: cull::chunks(&world.statics, 0..world.casters),
             ground_chunks: cull::chunks(&world.statics, world.casters..world.statics.len()),
             static_vertices,
             occluder_vertices,
-            shadow_view,
+            shadow_targets: Vec::new(),
+            shadow_current: 0,
             hdr_view,
             depth_view,
             output,
@@ -1076,9 +1117,23 @@ impl Renderer {
             window: self.shadow_window(&light_view_proj, &world_from_camera),
             occluders: Vec::with_capacity(self.occluders.len()),
         };
+        // The window's texels go to the top-left corner of a target of the next size up,
+        // whose clip space both the sun's pass and the lookup use: the same texel grid,
+        // shifted by whole texels.
+        let [x0, y0, x1, y1] = shadow_key.window;
+        let round_up = |v: u32| {
+            v.div_ceil(SHADOW_TARGET_STEP)
+                .clamp(1, SHADOW_SIZE / SHADOW_TARGET_STEP)
+                * SHADOW_TARGET_STEP
+        };
+        let target_size = [round_up(x1 - x0), round_up(y1 - y0)];
+        let shadow_clip = window_clip_from_world(
+            &light_view_proj,
+            [x0, y0, x0 + target_size[0], y0 + target_size[1]],
+        );
         let align = self.globals_stride();
         for (s, (t, pose)) in poses.iter().enumerate() {
-            let globals = self.globals(&light, *t, pose, &light_view_proj, weight);
+            let globals = self.globals(&light, *t, pose, &shadow_clip, weight);
             self.gpu.queue.write_buffer(
                 &self.globals_buffer,
                 s as u64 * align,
@@ -1120,11 +1175,12 @@ impl Renderer {
         // stepped on. Only the window is drawn; the rest stays cleared (lit).
         let shadow_fresh = self.shadow_key.as_ref() == Some(&shadow_key);
         if !shadow_fresh {
+            self.shadow_current = self.shadow_target(target_size);
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("shadow"),
                 color_attachments: &[],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.shadow_view,
+                    view: &self.shadow_targets[self.shadow_current].view,
                     depth_ops: Some(wgpu::Operations {
                         load: wgpu::LoadOp::Clear(1.0),
                         store: wgpu::StoreOp::Store,
@@ -1135,10 +1191,9 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            let [x0, y0, x1, y1] = shadow_key.window;
             if x1 > x0 && y1 > y0 {
                 pass.set_pipeline(&self.shadow_pipeline);
-                pass.set_scissor_rect(x0, y0, x1 - x0, y1 - y0);
+                pass.set_scissor_rect(0, 0, x1 - x0, y1 - y0);
                 let window_clip = window_clip_from_world(&light_view_proj, shadow_key.window);
                 let casters = self.visible_ranges(&window_clip, true);
                 self.draw_geometry(&mut pass, k - 1, (k - 1) as u32 * align as u32, &casters);
@@ -1152,7 +1207,9 @@ impl Renderer {
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        load: if s == 0 {
+                        // Without blending, geometry and sky cover every pixel: nothing
+                        // to clear. Blended sub-frames add up from black.
+                        load: if s == 0 && k > 1 {
                             wgpu::LoadOp::Clear(wgpu::Color::BLACK)
                         } else {
                             wgpu::LoadOp::Load
@@ -1174,7 +1231,11 @@ impl Renderer {
             });
             let blend = k > 1;
             let offset = s as u32 * align as u32;
-            pass.set_bind_group(2, &self.material_bind, &[]);
+            pass.set_bind_group(
+                2,
+                &self.shadow_targets[self.shadow_current].material_bind,
+                &[],
+            );
             let visible = self.visible_ranges(&self.clip_from_world(pose), false);
             if blend {
                 pass.set_pipeline(&self.world_depth_pipeline);
@@ -1205,7 +1266,8 @@ impl Renderer {
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        // The full-screen triangle writes every pixel.
+                        load: wgpu::LoadOp::Load,
                         store: wgpu::StoreOp::Store,
                     },
                 })],
@@ -1255,6 +1317,28 @@ impl Renderer {
         self.adapt_gain(&frame);
         self.previous = Some((time_s, world_from_camera));
         Ok(frame)
+    }
+
+    /// The index of the shadow target of `size` texels, made on first use.
+    fn shadow_target(&mut self, size: [u32; 2]) -> usize {
+        if let Some(i) = self.shadow_targets.iter().position(|t| t.size == size) {
+            return i;
+        }
+        let texture = target_texture(
+            &self.gpu.device,
+            "shadow",
+            size,
+            DEPTH_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+        );
+        let view = texture.create_view(&Default::default());
+        let material_bind = self.material.bind_group(&self.gpu.device, &view);
+        self.shadow_targets.push(ShadowTarget {
+            size,
+            view,
+            material_bind,
+        });
+        self.shadow_targets.len() - 1
     }
 
     fn globals_stride(&self) -> u64 {
