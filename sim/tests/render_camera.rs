@@ -1,8 +1,8 @@
 //! The renderer and camera model against their own predictions (issue 4 "Must show"):
 //! edge columns from the pinhole and distortion models, light levels from the lighting
-//! model, shadows from the sun's geometry, auto-gain's time constant, occluders from
-//! their paths, determinism. Headless: Mesa llvmpipe/lavapipe (WGPU_BACKEND=gl|vulkan),
-//! one device per test binary.
+//! model, sensor noise from the read + shot model, shadows from the sun's geometry,
+//! auto-gain's time constant, occluders from their paths, determinism. Headless: Mesa
+//! llvmpipe/lavapipe (WGPU_BACKEND=gl|vulkan), one device per test binary.
 
 mod common;
 
@@ -402,6 +402,71 @@ fn same_inputs_give_identical_frames() {
     assert_eq!(a, b);
     // And the noise is really there: consecutive frames of a still scene differ.
     assert_ne!(a[2].gray, a[3].gray);
+}
+
+/// Mean and standard deviation of the gray level the sensor model gives a flat surface
+/// of linear radiance `signal`, by Monte Carlo: per channel read plus shot noise
+/// (σ² = read² + shot² · signal) drawn as the sensor draws it (the sum of four uniform
+/// bytes, centred and scaled to unit variance), clipped, sRGB-encoded, rounded to 8
+/// bits, then the luma of the three channels.
+fn modelled_gray(signal: f64, read: f64, shot: f64) -> (f64, f64) {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut byte = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 56) as f64
+    };
+    let sigma = (read * read + shot * shot * signal).sqrt();
+    let n = 200_000;
+    let (mut sum, mut sum2) = (0.0, 0.0);
+    for _ in 0..n {
+        let mut code = [0.0; 3];
+        for c in &mut code {
+            let unit = ((byte() + byte() + byte() + byte() + 2.0) / 256.0 - 2.0) * 3f64.sqrt();
+            *c = (255.0 * srgb_encode(signal + sigma * unit)).round();
+        }
+        let gray = ((299.0 * code[0] + 587.0 * code[1] + 114.0 * code[2] + 500.0) / 1000.0).floor();
+        sum += gray;
+        sum2 += gray * gray;
+    }
+    let mean = sum / n as f64;
+    (mean, (sum2 / n as f64 - mean * mean).sqrt())
+}
+
+#[test]
+fn sensor_noise_has_the_modelled_mean_and_spread() {
+    // The webcam's noise on a pinhole camera without vignetting or auto-gain, looking at a
+    // flat, evenly lit gray wall: every pixel sees the same radiance.
+    let webcam = CameraModel::webcam();
+    let cam = CameraModel {
+        read_noise: webcam.read_noise,
+        shot_noise: webcam.shot_noise,
+        seed: 7,
+        ..exact_camera(160, 120, 60.0)
+    };
+    for signal in [0.02, 0.1, 0.4] {
+        // Ambient only, on a wall of albedo 0.5.
+        let mut r = Renderer::new(&wall_scene(0.0, 2.0 * signal, ""), &cam).unwrap();
+        let f = r.render(&Pose3::IDENTITY, 0.0).unwrap();
+        let px: Vec<f64> = f.gray.pixels().iter().map(|&v| v as f64).collect();
+        let mean = px.iter().sum::<f64>() / px.len() as f64;
+        let sd = (px.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / px.len() as f64).sqrt();
+        let (model_mean, model_sd) = modelled_gray(signal, cam.read_noise, cam.shot_noise);
+        // The render stores radiance in 8 bits before the noise is added: the mean may be
+        // off by what half a step of 1/255 (linear) moves the gray level, plus 0.3 for
+        // the Monte Carlo's and the luma's rounding.
+        let half_step = 255.0 * (srgb_encode(signal + 0.5 / 255.0) - srgb_encode(signal));
+        assert!(
+            (mean - model_mean).abs() < half_step + 0.3,
+            "signal {signal}: mean gray {mean:.2}, model {model_mean:.2} (± {:.2})",
+            half_step + 0.3
+        );
+        assert!(
+            (sd / model_sd - 1.0).abs() < 0.06,
+            "signal {signal}: gray σ {sd:.3}, model {model_sd:.3}"
+        );
+    }
 }
 
 /// The shared wall-and-panel edge scene (`common::edge_scene_toml`).

@@ -4,11 +4,12 @@
 //! that holds what the camera sees within 30 m (into a texture of about the window's
 //! size) and skipped while the sun, the occluders and that window stay put; the lit,
 //! textured, depth-tested world (back faces culled; cloud shade looked up in a field
-//! baked once) and the sky into an sRGB-encoded 8-bit image that covers the lens's
-//! undistorted field (supersampled); then the sensor pass — the lens remap (true inverse
-//! distortion on the GPU), pixel-area integration, vignetting, gain, noise, gamma, 8-bit
-//! clipping — and a read-back of gray (for the navigator, paper §III) and RGB (for
-//! viewing). GPU resources are made once; a frame only writes uniforms.
+//! baked once) and the sky into an 8-bit image (linear, or sRGB-encoded for a camera
+//! with little read noise) that covers the lens's undistorted field (supersampled); then
+//! the sensor pass — the lens remap (true inverse distortion on the GPU), pixel-area
+//! integration, vignetting, gain, noise, gamma, 8-bit clipping — and a read-back of gray
+//! (for the navigator, paper §III) and RGB (for viewing). GPU resources are made once; a
+//! frame only writes uniforms.
 
 mod cull;
 pub mod geometry;
@@ -97,8 +98,17 @@ const CLOUD_TEXELS: u32 = 512;
 const NEAR_M: f64 = 0.05;
 const FAR_M: f64 = 1000.0;
 /// The perspective render holds exposed radiance (gain applied), clipped at 1 like the
-/// sensor's full well, sRGB-encoded for 8-bit precision in the shadows.
-const HDR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+/// sensor's full well, in 8 bits: linear when the camera's read noise hides the steps
+/// (from `HDR_LINEAR_MIN_READ_NOISE`), else sRGB-encoded for precision in the shadows.
+const HDR_SRGB_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const HDR_LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+/// Read noise (linear, full well = 1) from which the render is stored linear. Its 8-bit
+/// steps of 1/255 add rounding noise of σ = 1/(255 √12) = 0.0011, which the sensor's
+/// read noise, added after, buries: at this read noise (the machine-vision camera's) the
+/// noise grows by 4 %, at the webcam's (0.012) by 0.4 %. Linear storage spares the
+/// world pass the sRGB encoding of every pixel and the sensor pass the decoding of four
+/// texels per sample (measured: 6–7 % of the parking-lot webcam frame on lavapipe).
+const HDR_LINEAR_MIN_READ_NOISE: f64 = 0.004;
 const LENS_MAP_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
@@ -455,6 +465,11 @@ impl Renderer {
         }
         let render_size = [size[0] as u32, size[1] as u32];
 
+        let hdr_format = if camera.read_noise >= HDR_LINEAR_MIN_READ_NOISE {
+            HDR_LINEAR_FORMAT
+        } else {
+            HDR_SRGB_FORMAT
+        };
         let world_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("world.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("world.wgsl").into()),
@@ -613,7 +628,7 @@ impl Renderer {
                     entry_point: Some("fs_main"),
                     compilation_options: Default::default(),
                     targets: &[Some(wgpu::ColorTargetState {
-                        format: HDR_FORMAT,
+                        format: hdr_format,
                         blend,
                         write_mask,
                     })],
@@ -641,7 +656,7 @@ impl Renderer {
                     entry_point: Some("fs_sky"),
                     compilation_options: Default::default(),
                     targets: &[Some(wgpu::ColorTargetState {
-                        format: HDR_FORMAT,
+                        format: hdr_format,
                         blend,
                         write_mask: wgpu::ColorWrites::ALL,
                     })],
@@ -879,7 +894,7 @@ impl Renderer {
             compare: Some(wgpu::CompareFunction::LessEqual),
             ..Default::default()
         });
-        let hdr = target("hdr", render_size, HDR_FORMAT, attach | sampled);
+        let hdr = target("hdr", render_size, hdr_format, attach | sampled);
         let hdr_view = hdr.create_view(&Default::default());
         let depth = target("depth", render_size, DEPTH_FORMAT, attach);
         let depth_view = depth.create_view(&Default::default());
