@@ -46,6 +46,11 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
+    if let Some(threads) = qualnav_sim::render::software_rasteriser_threads() {
+        // SAFETY: no other thread exists yet to read the environment; Mesa reads the
+        // variable later, when the renderer opens its device.
+        unsafe { std::env::set_var("LP_NUM_THREADS", threads) };
+    }
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let cli = Cli::parse();
     match cli.command {

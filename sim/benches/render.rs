@@ -15,7 +15,7 @@
 //! on lavapipe and 750 on GL on this machine). This VM's speed drifts by ±15 % between
 //! runs, so the reference says how fast the machine was when the other two ran.
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, criterion_group};
 use qualnav_scenes::Scene;
 use qualnav_sim::camera::{CameraModel, Pose3};
 use qualnav_sim::render::{Gpu, Renderer};
@@ -243,7 +243,7 @@ fn full_frame(c: &mut Criterion) {
     );
     eprintln!(
         "render bench: adapter {}; {} triangles, {} textured objects, {}x{} webcam, \
-         supersample {}, render target {:?}, {} logical CPUs",
+         supersample {}, render target {:?}, {} logical CPUs, LP_NUM_THREADS={}",
         renderer.gpu().describe(),
         renderer.triangles,
         renderer.textured_objects,
@@ -252,6 +252,7 @@ fn full_frame(c: &mut Criterion) {
         camera.supersample,
         renderer.render_size(),
         std::thread::available_parallelism().map_or(0, |n| n.get()),
+        std::env::var("LP_NUM_THREADS").unwrap_or_default(),
     );
     let mut i = 0u64;
     c.bench_function("render/parking_lot_webcam_320x240", |b| {
@@ -289,4 +290,13 @@ criterion_group! {
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(8));
     targets = full_frame
 }
-criterion_main!(benches);
+
+fn main() {
+    // As the `qualnav` binary does: one more software rasteriser thread than cores.
+    if let Some(threads) = qualnav_sim::render::software_rasteriser_threads() {
+        // SAFETY: no other thread exists yet; Mesa reads it when the device opens.
+        unsafe { std::env::set_var("LP_NUM_THREADS", threads) };
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}
