@@ -29,7 +29,7 @@ pub struct TeachConfig {
     /// almost on top of the previous one). Default 0.5.
     pub min_final_segment_fraction: f64,
     /// Selection and tracking knobs; default `KltConfig::for_camera_frames()` (tuned for
-    /// sensor noise).
+    /// sensor noise, and a selection threshold low enough for a narrow lens).
     pub klt: KltConfig,
 }
 

@@ -60,7 +60,8 @@ pub struct KltConfig {
     /// `nav/tests/klt_accuracy.rs`) where 3 levels keep only about 88 %.
     pub pyramid_levels: usize,
     /// Selection threshold on the smaller eigenvalue of Z / (W·W), i.e. the mean of g gᵀ
-    /// over the window, in (intensity levels per pixel)². Default 10.
+    /// over the window, in (intensity levels per pixel)². Default 10; the navigator's
+    /// [`KltConfig::for_camera_frames`] uses 3 (see there why).
     pub min_eigenvalue: f32,
     /// Minimum distance between selected features (and from `existing` ones), pixels.
     /// Default 10 (KLT's `mindist`).
@@ -95,10 +96,30 @@ impl KltConfig {
     /// features were lost as not converged — so it stops at 0.1 px, as Birchfield's KLT
     /// does; and it lifts the residue of true matches in high-contrast windows (median
     /// 3.6, up to 10.5 on a noise-only pair), so the residue limit is 12.
+    ///
+    /// The selection threshold is 3 (gray/px)², not [`KltConfig::default`]'s 10: the
+    /// navigator must work with any uncalibrated camera without changing parameters
+    /// (§V-C), and a threshold in gray levels per pixel depends on the lens. Through the
+    /// 8 mm lens of the simulated machine-vision camera (25.4° wide, 2.3× the webcam's
+    /// focal length) the same surfaces are magnified 2.3×, their gradients that much
+    /// weaker and λ about 5× smaller: in the parking lot only 7–14 points of a frame
+    /// reached 10 (a light pole, a bin, the corner of a building; nearly all left of the
+    /// centre), so the 2° start yaw was never corrected (features left of the centre
+    /// only vote for left turns, and the yaw moved them right) and the trial was lost
+    /// after 4 of 97 segments with every seed. With 3 a segment stores 32–36 features
+    /// and the trial finishes with 2 of 3 seeds (lost at 73/97 with seed 1); 4 and 5
+    /// finished none (lost at 0, 79, 73 and 43, 45, 39). The machine-vision camera's
+    /// noise (σ ≈ 1.5 gray levels from the preset's read and shot noise) gives
+    /// λ ≈ σ²/2 ≈ 1, below 3. The webcam's noise (σ ≈ 5–6) puts many more than 50
+    /// points of a frame above 10, so its 50 best features stay the same: indoor-lab,
+    /// ramp-up, ramp-down and dynamic-objects ran bit for bit the same with two seeds
+    /// each, two-cameras-webcam and the parking lot with seed 1 (seed 2: the same
+    /// outcome and errors).
     pub fn for_camera_frames() -> Self {
         Self {
             min_displacement_px: 0.1,
             max_residue: 12.0,
+            min_eigenvalue: 3.0,
             ..Self::default()
         }
     }
