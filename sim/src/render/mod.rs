@@ -103,12 +103,14 @@ const FAR_M: f64 = 1000.0;
 const HDR_SRGB_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const HDR_LINEAR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 /// Read noise (linear, full well = 1) from which the render is stored linear. Its 8-bit
-/// steps of 1/255 add rounding noise of σ = 1/(255 √12) = 0.0011, which the sensor's
-/// read noise, added after, buries: at this read noise (the machine-vision camera's) the
-/// noise grows by 4 %, at the webcam's (0.012) by 0.4 %. Linear storage spares the
-/// world pass the sRGB encoding of every pixel and the sensor pass the decoding of four
-/// texels per sample (measured: 6–7 % of the parking-lot webcam frame on lavapipe).
-const HDR_LINEAR_MIN_READ_NOISE: f64 = 0.004;
+/// steps of 1/255 round the image by σ = 1/(255 √12) = 0.0011, in the texture itself
+/// (fine detail of a dark surface is lost, not just noised), which the sensor's read
+/// noise must bury: from this read noise it adds at most 2 % to the noise variance (the
+/// webcam's 0.012: 0.8 %). The machine-vision camera's 0.004 (8 %) stays sRGB: stored
+/// linear, its parking-lot trial lost its first segment's features. Linear storage
+/// spares the world pass the sRGB encoding of every pixel and the sensor pass the
+/// decoding of four texels per sample (measured: 6–7 % of the webcam frame on lavapipe).
+const HDR_LINEAR_MIN_READ_NOISE: f64 = 0.008;
 const LENS_MAP_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
