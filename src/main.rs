@@ -1,7 +1,8 @@
 //! `qualnav` — the command-line front end of the testbed.
 //!
 //! Each subcommand lives in its own module (`src/<name>.rs`) exposing an `Args` struct
-//! (clap) and `run(args) -> anyhow::Result<()>`; this file only dispatches.
+//! (clap) and `run(args) -> anyhow::Result<()>`; this file only sets the process up
+//! (Mesa's rasteriser threads, logging) and dispatches.
 
 use clap::{Parser, Subcommand};
 
