@@ -23,7 +23,7 @@ use std::io::Write;
 
 use qualnav::drive::Frame;
 use qualnav::image::{GrayImage, Pyramid};
-use qualnav::klt::{Point, TrackStatus, track_features};
+use qualnav::klt::{KltConfig, Point, TrackStatus, track_features};
 use qualnav::replay::Decision;
 use qualnav::route::Route;
 use qualnav::teach::TeachStep;
@@ -198,44 +198,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             } else {
                 f.first
             };
-            let t = track_features(
-                &klt,
-                &patch_pyr,
-                &replay_pyr,
-                &[Point::new(12.0, 12.0)],
-                Some(&[guess]),
-            )[0];
-            let kst = match t.status {
-                TrackStatus::Tracked => "tracked",
-                TrackStatus::Lost(r) => r.as_str(),
+            // The patch tracked to the frame from the guess, its status and its NCC there.
+            let track_with = |k: &KltConfig| {
+                let t = track_features(
+                    k,
+                    &patch_pyr,
+                    &replay_pyr,
+                    &[Point::new(12.0, 12.0)],
+                    Some(&[guess]),
+                )[0];
+                let status = match t.status {
+                    TrackStatus::Tracked => "tracked",
+                    TrackStatus::Lost(r) => r.as_str(),
+                };
+                let at_ncc = ncc(
+                    &f.patch,
+                    replay_img,
+                    t.point.x.round() as i64,
+                    t.point.y.round() as i64,
+                )
+                .unwrap_or(f32::NAN);
+                (t, status, at_ncc)
             };
+            let (t, kst, kncc) = track_with(&klt);
             let mut klt_new = klt.clone();
             klt_new.min_displacement_px = spec.nav.replay.klt.min_displacement_px;
-            let t2 = track_features(
-                &klt_new,
-                &patch_pyr,
-                &replay_pyr,
-                &[Point::new(12.0, 12.0)],
-                Some(&[guess]),
-            )[0];
-            let nst = match t2.status {
-                TrackStatus::Tracked => "tracked",
-                TrackStatus::Lost(r) => r.as_str(),
-            };
-            let nncc = ncc(
-                &f.patch,
-                replay_img,
-                t2.point.x.round() as i64,
-                t2.point.y.round() as i64,
-            )
-            .unwrap_or(f32::NAN);
-            let kncc = ncc(
-                &f.patch,
-                replay_img,
-                t.point.x.round() as i64,
-                t.point.y.round() as i64,
-            )
-            .unwrap_or(f32::NAN);
+            let (_, nst, nncc) = track_with(&klt_new);
             let (fx, fy) = (f.first.x.round() as i64, f.first.y.round() as i64);
             let lr = lambda(
                 &teach_img.iter().map(|&v| f32::from(v)).collect::<Vec<_>>(),
