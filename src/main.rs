@@ -47,11 +47,9 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
-    if let Some(threads) = qualnav_sim::render::software_rasteriser_threads() {
-        // SAFETY: no other thread exists yet to read the environment; Mesa reads the
-        // variable later, when the renderer opens its device.
-        unsafe { std::env::set_var("LP_NUM_THREADS", threads) };
-    }
+    // SAFETY: no other thread exists yet; Mesa reads the variable later, when the
+    // renderer opens its device.
+    unsafe { qualnav_sim::render::use_one_more_rasteriser_thread() };
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let cli = Cli::parse();
     match cli.command {

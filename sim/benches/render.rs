@@ -292,11 +292,8 @@ criterion_group! {
 }
 
 fn main() {
-    // As the `qualnav` binary does: one more software rasteriser thread than cores.
-    if let Some(threads) = qualnav_sim::render::software_rasteriser_threads() {
-        // SAFETY: no other thread exists yet; Mesa reads it when the device opens.
-        unsafe { std::env::set_var("LP_NUM_THREADS", threads) };
-    }
+    // As the `qualnav` binary does. SAFETY: no other thread exists yet.
+    unsafe { qualnav_sim::render::use_one_more_rasteriser_thread() };
     benches();
     Criterion::default().configure_from_args().final_summary();
 }

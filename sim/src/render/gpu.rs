@@ -128,22 +128,24 @@ impl Gpu {
     }
 }
 
-/// The rasteriser thread count to give Mesa's software rasterisers (`LP_NUM_THREADS`,
-/// read when the device opens) when the user has not chosen one: one more than the
-/// cores. Mesa starts one per core, and a frame also runs on the app's thread (culling,
-/// uniforms, the read-back) and, under Vulkan, lavapipe's queue thread (vertex shading
-/// and binning of each pass), while the rasteriser threads wait; a third rasteriser
-/// thread keeps both cores of a 2-core machine busy then. Measured on the parking-lot
-/// webcam frame (`cargo bench -p qualnav-sim --bench render`, 2 cores, lavapipe, 8
-/// interleaved runs each): sun's map redrawn every frame 4.64 → 4.20 ms, kept 4.35 →
-/// 4.11 ms; 4 threads gained nothing over 2. `None` when `LP_NUM_THREADS` is set.
+/// Gives Mesa's software rasterisers (llvmpipe under GL, lavapipe under Vulkan) one
+/// rasteriser thread more than the cores, through `LP_NUM_THREADS` (read when the device
+/// opens), unless the user has set it. Mesa starts one per core, and a frame also runs on
+/// the app's thread (culling, uniforms, the read-back) and, under Vulkan, lavapipe's queue
+/// thread (vertex shading and binning of each pass), while the rasteriser threads wait; a
+/// third rasteriser thread keeps both cores of a 2-core machine busy then. Measured on
+/// the parking-lot webcam frame (`cargo bench -p qualnav-sim --bench render`, 2 cores,
+/// lavapipe, 8 interleaved runs each): sun's map redrawn every frame 4.64 → 4.20 ms,
+/// kept 4.35 → 4.11 ms; 4 threads gained nothing over 2.
 ///
-/// Setting the environment is only sound while no other thread runs, so programs call
-/// this first thing in `main` (the `qualnav` binary and the render benchmark do).
-pub fn software_rasteriser_threads() -> Option<String> {
+/// # Safety
+/// It sets the process environment: call it while no other thread runs (first thing in
+/// `main`, as the `qualnav` binary and the render benchmark do).
+pub unsafe fn use_one_more_rasteriser_thread() {
     if std::env::var_os("LP_NUM_THREADS").is_some() {
-        return None;
+        return;
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    Some((cores + 1).to_string())
+    // SAFETY: the caller guarantees that no other thread runs.
+    unsafe { std::env::set_var("LP_NUM_THREADS", (cores + 1).to_string()) };
 }

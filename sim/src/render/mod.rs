@@ -19,7 +19,7 @@ use std::f64::consts::PI;
 use std::ops::Range;
 use std::sync::Arc;
 
-pub use gpu::{Gpu, software_rasteriser_threads};
+pub use gpu::{Gpu, use_one_more_rasteriser_thread};
 use qualnav::image::GrayImage;
 use qualnav_scenes::{LightKey, Lighting, Occluder, Scene, Sky};
 use thiserror::Error;
