@@ -1591,7 +1591,7 @@ impl Renderer {
             light: [
                 light.ambient_intensity as f32,
                 light.sky_intensity as f32,
-                1.0 / SHADOW_SIZE as f32,
+                0.0,
                 weight,
             ],
             cloud,

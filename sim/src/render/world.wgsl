@@ -6,7 +6,7 @@ struct Globals {
     light_view_proj: mat4x4<f32>,
     // xyz: unit vector towards the sun; w: sun intensity.
     sun: vec4<f32>,
-    // x: ambient intensity, y: sky intensity, z: shadow-map texel (uv units), w: sub-frame weight.
+    // x: ambient intensity, y: sky intensity, z: unused, w: sub-frame weight.
     light: vec4<f32>,
     // y: cloud tiles per metre, z: darkness, w: 1 if clouds.
     cloud: vec4<f32>,
