@@ -107,8 +107,9 @@ impl KltConfig {
     /// centre), so the 2° start yaw was never corrected (features left of the centre
     /// only vote for left turns, and the yaw moved them right) and the trial was lost
     /// after 4 of 97 segments with every seed. With 3 a segment stores 32–36 features
-    /// and the trial finishes with 2 of 3 seeds (lost at 73/97 with seed 1); 4 and 5
-    /// finished none (lost at 0, 79, 73 and 43, 45, 39). The machine-vision camera's
+    /// and the trial finished with 2 of 3 seeds (lost at 73/97 with seed 1; 3 of 3 with
+    /// the renderer of 0d46bf8, `results/seeds.md`); 4 and 5 finished none (lost at 0,
+    /// 79, 73 and 43, 45, 39). The machine-vision camera's
     /// noise (σ ≈ 1.5 gray levels from the preset's read and shot noise) gives
     /// λ ≈ σ²/2 ≈ 1, below 3. The webcam's noise (σ ≈ 5–6) puts many more than 50
     /// points of a frame above 10, so its 50 best features stay the same: indoor-lab,
