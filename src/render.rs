@@ -124,7 +124,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .context("gray frame has the wrong size")?
                 .save_with_format(&tmp, image::ImageFormat::Png)
         } else {
-            image::RgbImage::from_raw(width, height, frame.rgb.clone())
+            image::RgbImage::from_raw(width, height, frame.rgb())
                 .context("rgb frame has the wrong size")?
                 .save_with_format(&tmp, image::ImageFormat::Png)
         };

@@ -78,7 +78,7 @@ fn gray_column(f: &Frame, col: usize) -> Vec<f64> {
 fn rgb_row(f: &Frame, row: usize, c: usize) -> Vec<f64> {
     let w = f.gray.width();
     (0..w)
-        .map(|x| linear(f.rgb[(row * w + x) * 3 + c]))
+        .map(|x| linear(f.rgba[(row * w + x) * 4 + c]))
         .collect()
 }
 
@@ -478,7 +478,7 @@ fn obj_mesh_renders_at_its_pose_with_its_material() {
     );
     // Its colour is the material's tint under ambient light 1.
     let u_mid = ((left + texture_edge) / 2.0) as usize;
-    let px = &f.rgb[(120 * cam.width as usize + u_mid) * 3..][..3];
+    let px = &f.rgba[(120 * cam.width as usize + u_mid) * 4..][..3];
     for c in 0..3 {
         let model = 255.0 * srgb_encode(tint[c]);
         assert!(

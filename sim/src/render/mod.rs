@@ -51,8 +51,11 @@ pub struct Frame {
     pub time_s: f64,
     /// 8-bit gray, what the navigator sees.
     pub gray: GrayImage,
-    /// 8-bit RGB, row-major, for viewing.
-    pub rgb: Vec<u8>,
+    /// 8-bit RGBA (alpha 255), row-major, for viewing: the read-back's rows as they
+    /// are. Packing them to RGB took 28 µs of a webcam frame's 160 µs read-back (on the
+    /// app thread, while the rasteriser waits), for the few callers that look at colour;
+    /// they call [`rgb`](Self::rgb).
+    pub rgba: Vec<u8>,
     /// The sensor gain this frame was exposed with.
     pub gain: f64,
 }
@@ -62,6 +65,14 @@ impl Frame {
     pub fn mean_gray(&self) -> f64 {
         let p = self.gray.pixels();
         p.iter().map(|&v| v as u64).sum::<u64>() as f64 / p.len() as f64
+    }
+
+    /// 8-bit RGB, row-major.
+    pub fn rgb(&self) -> Vec<u8> {
+        self.rgba
+            .chunks_exact(4)
+            .flat_map(|px| [px[0], px[1], px[2]])
+            .collect()
     }
 }
 
@@ -1322,13 +1333,13 @@ impl Renderer {
         self.gpu.queue.submit([encoder.finish()]);
         self.shadow_key = Some(shadow_key);
 
-        let (gray, rgb) = self.read_back()?;
+        let (gray, rgba) = self.read_back()?;
         let gray = GrayImage::new(w as usize, h as usize, gray)
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         let frame = Frame {
             time_s,
             gray,
-            rgb,
+            rgba,
             gain: self.gain,
         };
         self.adapt_gain(&frame);
@@ -1631,6 +1642,7 @@ impl Renderer {
         }
     }
 
+    /// The frame's gray and RGBA from the read-back buffer.
     fn read_back(&self) -> Result<(Vec<u8>, Vec<u8>), RenderError> {
         let slice = self.readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
@@ -1645,31 +1657,25 @@ impl Renderer {
             .map_err(|e| RenderError::Readback(e.to_string()))?
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
-        // Written in place, row by row: this loop runs on the app thread while the
+        // Row by row, the RGBA copied whole: this loop runs on the app thread while the
         // rasteriser threads wait for the next frame, so every microsecond counts.
         let mut gray = vec![0u8; w * h];
-        let mut rgb = vec![0u8; w * h * 3];
+        let mut rgba = Vec::with_capacity(4 * w * h);
         {
             let data = slice
                 .get_mapped_range()
                 .map_err(|e| RenderError::Readback(e.to_string()))?;
             let rows = data.chunks(self.padded_row_bytes as usize);
-            for ((row, gray_row), rgb_row) in rows
-                .zip(gray.chunks_exact_mut(w))
-                .zip(rgb.chunks_exact_mut(3 * w))
-            {
-                for ((px, g), c) in row[..4 * w]
-                    .chunks_exact(4)
-                    .zip(gray_row.iter_mut())
-                    .zip(rgb_row.chunks_exact_mut(3))
-                {
-                    c.copy_from_slice(&px[..3]);
+            for (row, gray_row) in rows.zip(gray.chunks_exact_mut(w)) {
+                let row = &row[..4 * w];
+                rgba.extend_from_slice(row);
+                for (px, g) in row.chunks_exact(4).zip(gray_row.iter_mut()) {
                     *g = luma(px[0], px[1], px[2]);
                 }
             }
         }
         self.readback.unmap();
-        Ok((gray, rgb))
+        Ok((gray, rgba))
     }
 
     /// Auto-gain: moves the gain so the mean gray approaches the target, a fraction
