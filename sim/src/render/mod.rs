@@ -8,8 +8,17 @@
 //! with little read noise) that covers the lens's undistorted field (supersampled); then
 //! the sensor pass — the lens remap (true inverse distortion on the GPU), pixel-area
 //! integration, vignetting, gain, noise, gamma, 8-bit clipping — and a read-back of gray
-//! (for the navigator, paper §III) and RGB (for viewing). GPU resources are made once; a
+//! (for the navigator, paper §III) and RGBA (for viewing). GPU resources are made once; a
 //! frame only writes uniforms.
+//!
+//! Where a webcam frame's time goes on Mesa's lavapipe (parking lot, measured 2026-12-15
+//! by swapping one part at a time for a trivial one, two renderers alternating in one
+//! process): the world pass's fragment shading a third (albedo lookup ~12 %, cloud 7 %,
+//! shadow lookup 3 %), the sky 7–9 %, the world's triangles 6 %, the sensor pass about a
+//! fifth (lens-map fetch 8 %, the render's sample 5 %, noise 4–6 %, vignetting 2.5 %), and
+//! passes, clears, copy, map and gray conversion together a quarter. Redrawing the sun's
+//! map adds a fifth: the casters' texels two fifths of that, their vertex pipeline and
+//! the pass's clear a quarter each (sharing vertices between triangles saved only 1.4 %).
 
 mod cull;
 pub mod geometry;
