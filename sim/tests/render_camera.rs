@@ -8,7 +8,7 @@ mod common;
 
 use qualnav_scenes::Scene;
 use qualnav_sim::camera::{AutoGain, CameraModel, Lens, Mount, Pose3, srgb_decode, srgb_encode};
-use qualnav_sim::render::{Frame, Renderer};
+use qualnav_sim::render::{Frame, Renderer, luma};
 
 fn scene(text: &str) -> Scene {
     Scene::from_toml_str(text).unwrap_or_else(|e| panic!("test scene: {e}"))
@@ -408,7 +408,7 @@ fn same_inputs_give_identical_frames() {
 /// of linear radiance `signal`, by Monte Carlo: per channel read plus shot noise
 /// (σ² = read² + shot² · signal) drawn as the sensor draws it (the sum of four uniform
 /// bytes, centred and scaled to unit variance), clipped, sRGB-encoded, rounded to 8
-/// bits, then the luma of the three channels.
+/// bits, then the renderer's luma of the three channels.
 fn modelled_gray(signal: f64, read: f64, shot: f64) -> (f64, f64) {
     let mut state = 0x2545_f491_4f6c_dd1du64;
     let mut byte = || {
@@ -421,12 +421,12 @@ fn modelled_gray(signal: f64, read: f64, shot: f64) -> (f64, f64) {
     let n = 200_000;
     let (mut sum, mut sum2) = (0.0, 0.0);
     for _ in 0..n {
-        let mut code = [0.0; 3];
+        let mut code = [0u8; 3];
         for c in &mut code {
             let unit = ((byte() + byte() + byte() + byte() + 2.0) / 256.0 - 2.0) * 3f64.sqrt();
-            *c = (255.0 * srgb_encode(signal + sigma * unit)).round();
+            *c = (255.0 * srgb_encode(signal + sigma * unit)).round() as u8;
         }
-        let gray = ((299.0 * code[0] + 587.0 * code[1] + 114.0 * code[2] + 500.0) / 1000.0).floor();
+        let gray = f64::from(luma(code[0], code[1], code[2]));
         sum += gray;
         sum2 += gray * gray;
     }
