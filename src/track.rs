@@ -24,13 +24,16 @@ Input:
                 origin top-left, x right, y down.
 
 Output (CSV, header first, to stdout unless --out is given):
-  frame,id,x,y,status,alpha,beta,residue,reason
+  frame,id,x,y,status,alpha,beta,residue,contrast,reason
   frame    index of the frame in the command line (0 = FRAME0, the starting positions)
   id       0-based feature index: selection order (best first) or row of --points
   x,y      position in that frame, pixels (for a lost feature: where it was lost)
   status   `tracked` or `lost`; a lost feature stays lost
   alpha,beta  the window's gain and bias (FRAME0 ≈ alpha·frame + beta)
   residue  mean absolute intensity difference of the matched windows
+  contrast standard deviation of the feature's window in FRAME0; a feature is lost
+           when its residue exceeds both 8 and 0.5 × contrast (a wrong match has a
+           residue of about 1.1 × contrast)
   reason   why a feature was lost: out_of_image, small_determinant, large_residue,
            not_converged (empty while tracked)
 
@@ -128,7 +131,7 @@ fn track(args: Args) -> Result<()> {
     };
     let mut prev = prev_pyramid;
 
-    let mut csv = String::from("frame,id,x,y,status,alpha,beta,residue,reason\n");
+    let mut csv = String::from("frame,id,x,y,status,alpha,beta,residue,contrast,reason\n");
     let mut state: Vec<Track> = starts
         .iter()
         .map(|&point| Track {
@@ -137,6 +140,7 @@ fn track(args: Args) -> Result<()> {
             alpha: 1.0,
             beta: 0.0,
             residue: 0.0,
+            contrast: 0.0,
         })
         .collect();
     write_rows(&mut csv, 0, &state);
@@ -235,8 +239,8 @@ fn write_rows(csv: &mut String, frame: usize, tracks: &[Track]) {
         // Writing to a String cannot fail.
         let _ = writeln!(
             csv,
-            "{frame},{id},{:.3},{:.3},{status},{:.4},{:.3},{:.3},{reason}",
-            t.point.x, t.point.y, t.alpha, t.beta, t.residue
+            "{frame},{id},{:.3},{:.3},{status},{:.4},{:.3},{:.3},{:.3},{reason}",
+            t.point.x, t.point.y, t.alpha, t.beta, t.residue, t.contrast
         );
     }
 }

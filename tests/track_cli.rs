@@ -48,19 +48,19 @@ fn parse(csv: &str) -> Vec<Row> {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
-        Some("frame,id,x,y,status,alpha,beta,residue,reason")
+        Some("frame,id,x,y,status,alpha,beta,residue,contrast,reason")
     );
     lines
         .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
-            assert_eq!(f.len(), 9, "{l}");
+            assert_eq!(f.len(), 10, "{l}");
             Row {
                 frame: f[0].parse().unwrap(),
                 id: f[1].parse().unwrap(),
                 x: f[2].parse().unwrap(),
                 y: f[3].parse().unwrap(),
                 status: f[4].to_string(),
-                reason: f[8].to_string(),
+                reason: f[9].to_string(),
             }
         })
         .collect()
@@ -286,7 +286,7 @@ fn help_explains_input_and_output() {
     assert!(o.status.success());
     let help = String::from_utf8(o.stdout).unwrap();
     for needle in [
-        "frame,id,x,y,status,alpha,beta,residue,reason",
+        "frame,id,x,y,status,alpha,beta,residue,contrast,reason",
         "--points",
         "x,y",
         "--no-gain-bias",

@@ -76,10 +76,25 @@ pub struct KltConfig {
     /// Iteration stops when the update is smaller than this, pixels. Default 0.01.
     pub min_displacement_px: f32,
     /// A feature is lost when the mean absolute residue |I − (αJ + β)| over the final
-    /// window exceeds this, intensity levels. Default 8, a little under KLT's 10: with α
-    /// and β free, a 7×7 window of smooth texture can fit a wrong place with a residue of
-    /// 6–10, while true matches of clean frames stay near 1 (`nav/tests/klt_robustness.rs`).
+    /// window exceeds the larger of this, intensity levels, and `max_relative_residue` ×
+    /// the window's contrast. Default 8, a little under KLT's 10: with α and β free, a
+    /// 7×7 window of smooth texture can fit a wrong place with a residue of 6–10, while
+    /// true matches of clean frames stay near 1 (`nav/tests/klt_robustness.rs`).
     pub max_residue: f32,
+    /// The residue limit's part that scales with the window: a feature is kept while its
+    /// mean absolute residue is at most this multiple of σ(I), the standard deviation of
+    /// its window in the first image (even if that exceeds `max_residue`). A residue in
+    /// gray levels grows with the window's contrast for a true match too (the resampling
+    /// error of a subpixel shift, a small rotation or scale change is proportional to the
+    /// gradients), so an absolute limit alone rejects the strongest windows — the best
+    /// features — first. A wrong match is told by its residue *relative* to the contrast:
+    /// after the gain/bias fit of §III-A, αJ + β has the mean and σ of I, so the mean
+    /// absolute residue is about 0.8·σ(I)·√(2(1 − ρ)) for windows correlated at ρ: 1.13 σ
+    /// for an unrelated place (ρ = 0), 0.36 σ for ρ = 0.9. Default 0.4 (ρ ≈ 0.87): on the
+    /// real photographs of `nav/tests/klt_photos.rs` it reports lost 0.5 % of the tracks
+    /// that end within 0.5 px of the truth (an absolute limit of 8 alone: 19 %); 0.5 loses
+    /// none but keeps twice as many tracks into an unrelated photograph. 0 turns it off.
+    pub max_relative_residue: f32,
     /// A feature is lost when det(Z / (W·W)) falls below this, (intensity/pixel)⁴: the
     /// window has too little texture to solve Z d = e. Default 0.01.
     pub min_determinant: f32,
@@ -94,28 +109,21 @@ impl KltConfig {
     /// gray levels, measured on the simulator's webcam preset) makes the subpixel
     /// iteration jitter by more than the 0.01 px that clean images converge to — most
     /// features were lost as not converged — so it stops at 0.1 px, as Birchfield's KLT
-    /// does; and it lifts the residue of true matches in high-contrast windows (median
-    /// 3.6, up to 10.5 on a noise-only pair), so the residue limit is 12.
+    /// does. The same noise lifts the residue of true matches (median 3.6, up to 10.5
+    /// gray levels measured on a noise-only pair), so the absolute residue limit is 12;
+    /// the contrast-scaled limit ([`KltConfig::max_relative_residue`]) stays at its
+    /// default.
     ///
     /// The selection threshold is 3 (gray/px)², not [`KltConfig::default`]'s 10: the
     /// navigator must work with any uncalibrated camera without changing parameters
-    /// (§V-C), and a threshold in gray levels per pixel depends on the lens. Through the
-    /// 8 mm lens of the simulated machine-vision camera (25.4° wide, 2.3× the webcam's
-    /// focal length) the same surfaces are magnified 2.3×, their gradients that much
-    /// weaker and λ about 5× smaller: in the parking lot only 7–14 points of a frame
-    /// reached 10 (a light pole, a bin, the corner of a building; nearly all left of the
-    /// centre), so the 2° start yaw was never corrected (features left of the centre
-    /// only vote for left turns, and the yaw moved them right) and the trial was lost
-    /// after 4 of 97 segments with every seed. With 3 a segment stores 32–36 features
-    /// and the trial finished with 2 of 3 seeds (lost at 73/97 with seed 1; 3 of 3 with
-    /// the renderer of 0d46bf8, `results/seeds.md`); 4 and 5 finished none (lost at 0,
-    /// 79, 73 and 43, 45, 39). The machine-vision camera's
-    /// noise (σ ≈ 1.5 gray levels from the preset's read and shot noise) gives
-    /// λ ≈ σ²/2 ≈ 1, below 3. The webcam's noise (σ ≈ 5–6) puts many more than 50
-    /// points of a frame above 10, so its 50 best features stay the same: indoor-lab,
-    /// ramp-up, ramp-down and dynamic-objects ran bit for bit the same with two seeds
-    /// each, two-cameras-webcam and the parking lot with seed 1 (seed 2: the same
-    /// outcome and errors).
+    /// (§V-C), and a threshold in gray levels per pixel depends on the lens. Through a
+    /// lens of 2.3× the webcam's focal length (the simulated 8 mm machine-vision camera)
+    /// the same surfaces are magnified 2.3×, their gradients that much weaker and λ about
+    /// 5× smaller: an outdoor frame then has only a handful of points at 10, nearly all
+    /// on one side, and features on one side of the centre only vote for one turn. A
+    /// low-noise camera (σ ≈ 1.5) puts the noise's own λ ≈ σ²/2 ≈ 1 below 3; a webcam's
+    /// noise puts many more than 50 points of a frame above 10, so its 50 best features
+    /// are the same with either threshold.
     pub fn for_camera_frames() -> Self {
         Self {
             min_displacement_px: 0.1,
@@ -137,6 +145,7 @@ impl Default for KltConfig {
             max_iterations: 20,
             min_displacement_px: 0.01,
             max_residue: 8.0,
+            max_relative_residue: 0.4,
             min_determinant: 0.01,
             illumination: Illumination::GainBiasMoments,
         }
@@ -172,7 +181,8 @@ pub enum LostReason {
     OutOfImage,
     /// Z is (nearly) singular: too little texture in the window.
     SmallDeterminant,
-    /// The final residue exceeded [`KltConfig::max_residue`].
+    /// The final residue exceeded both [`KltConfig::max_residue`] and
+    /// [`KltConfig::max_relative_residue`] × the window's contrast.
     LargeResidue,
     /// No convergence within [`KltConfig::max_iterations`] at the finest level.
     NotConverged,
@@ -220,4 +230,8 @@ pub struct Track {
     /// Mean absolute residue |I − (αJ + β)| over the final window, intensity levels
     /// (0 when the tracker never got a full window to compare).
     pub residue: f32,
+    /// σ(I), the standard deviation of the feature's window in the first image at full
+    /// resolution, intensity levels: the contrast the residue limit scales with
+    /// ([`KltConfig::max_relative_residue`]); 0 when the window was never sampled.
+    pub contrast: f32,
 }

@@ -319,6 +319,7 @@ fn track_one<const N: usize>(
         alpha: 1.0,
         beta: 0.0,
         residue: 0.0,
+        contrast: 0.0,
     };
     if !(p.x.is_finite() && p.y.is_finite() && guess.x.is_finite() && guess.y.is_finite()) {
         return lost(guess, LostReason::OutOfImage);
@@ -341,6 +342,7 @@ fn track_one<const N: usize>(
     let mut dx = (guess.x - p.x) / top_scale;
     let mut dy = (guess.y - p.y) / top_scale;
     let mut fit = (1.0f32, 0.0f32, 0.0f32);
+    let mut contrast = 0.0f32;
     for level in (0..levels).rev() {
         let scale = 0.5f32.powi(level as i32);
         let (px, py) = (p.x * scale, p.y * scale);
@@ -363,6 +365,9 @@ fn track_one<const N: usize>(
                 break 'level LevelOutcome::Lost(LostReason::OutOfImage);
             }
             let i_mom = moments(&s.i_val[..m]);
+            if finest {
+                contrast = i_mom.1.sqrt();
+            }
             let (start_dx, start_dy) = (dx, dy);
             let mut outcome = LevelOutcome::NotConverged;
             for _ in 0..config.max_iterations.clamp(1, KltConfig::MAX_ITERATIONS) {
@@ -432,7 +437,10 @@ fn track_one<const N: usize>(
             if !window_fits(to.level(0), point, n) {
                 return lost(point, LostReason::OutOfImage);
             }
-            let status = if residue <= config.max_residue {
+            // The limit grows with the window's contrast (see `max_relative_residue`);
+            // NaN limits compare false and reject, as a NaN residue does.
+            let relative_limit = config.max_relative_residue * contrast;
+            let status = if residue <= config.max_residue || residue <= relative_limit {
                 TrackStatus::Tracked
             } else {
                 TrackStatus::Lost(LostReason::LargeResidue)
@@ -443,6 +451,7 @@ fn track_one<const N: usize>(
                 alpha,
                 beta,
                 residue,
+                contrast,
             };
         }
         dx *= 2.0;
