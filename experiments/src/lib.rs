@@ -5,11 +5,14 @@
 //! - [`spec`]: trial files (`experiments/*.toml`).
 //! - [`runner`]: one trial through the nav drive loops and the simulator seam.
 //! - [`metrics`]: error against the taught path vs distance travelled.
+//! - [`census`]: what the features lay on (ground, structure, vegetation, occluder,
+//!   sky), and the replay's features found off their taught place.
 //! - [`report`]: per-trial files, plots and the summary table, written atomically.
 //! - [`plot`]: small PNG line and scatter plots.
 //! - `recording` (cargo feature `rerun`, off by default): a [`runner::TrialObserver`]
 //!   that records a trial to a Rerun `.rrd` file or a spawned viewer.
 
+pub mod census;
 pub mod metrics;
 pub mod plot;
 #[cfg(feature = "rerun")]

@@ -595,6 +595,18 @@ pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
         },
         r.dead_zone_px
     );
+    let c = &r.census;
+    let _ = writeln!(
+        s,
+        "## Feature census\n\nWhat the features lay on (ray casts from the camera through each \
+         feature into the simulated scene). Off target: stored features found at a replay segment \
+         start more than {:.0} px from where their taught 3D point projects — matched onto \
+         something else. Off target: {} of {} found.\n\n{}",
+        crate::census::OFF_TARGET_PX,
+        c.replay_off_target.total(),
+        c.replay_found.total(),
+        crate::census::census_md(c)
+    );
     s.push_str("## Files\n\n`metrics.json`, `trajectory.csv`, `decisions.csv` (per replay frame: segment, state, command, N_L, N_R, tracked, stored, MSE, milestone frame).\n");
     if let Some(rec) = recording {
         let _ = writeln!(
@@ -744,6 +756,41 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
             let _ = writeln!(s, "- `{name}`: {error}");
         }
     }
+    let ran: Vec<&TrialResult> = rows
+        .iter()
+        .filter_map(|r| match r {
+            SummaryRow::Ran(r) => Some(*r),
+            SummaryRow::Failed { .. } => None,
+        })
+        .collect();
+    if !ran.is_empty() {
+        s.push_str(
+            "\n## Feature census\n\nWhat the features lay on (ray casts into the scene; per trial in its \
+             summary.md): the features stored while teaching and those found again at the replay's segment \
+             starts; *off target* = found more than 3 px from where their taught point projects.\n\n\
+             | trial | stored | found at segment starts | off target |\n|---|---|---|---|\n",
+        );
+        for r in ran {
+            let c = &r.census;
+            let found = c.replay_found.total();
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} |",
+                r.name,
+                c.teach_stored.shares(),
+                c.replay_found.shares(),
+                if found == 0 {
+                    "—".to_string()
+                } else {
+                    format!(
+                        "{} of {found} ({:.0} %)",
+                        c.replay_off_target.total(),
+                        100.0 * c.replay_off_target.total() as f64 / found as f64
+                    )
+                }
+            );
+        }
+    }
     s.push_str(
         "\nColumns: *path m* = length of the taught ground-truth path; *segments* = milestones reached / segments taught; \
          *progress* = how far along the taught path the robot came to rest; *final error* = distance to the taught \
@@ -822,6 +869,7 @@ mod tests {
             progress: 1.0,
         };
         TrialResult {
+            census: Default::default(),
             name: "synthetic".into(),
             description: "test".into(),
             scene: "room.toml".into(),

@@ -18,11 +18,12 @@ use std::time::{Duration, Instant};
 
 use qualnav::control::Vote;
 use qualnav::drive::{Frame, ReplayEnd, replay_loop, teach_loop};
-use qualnav::replay::{Decision, ReplayState, Replayer};
+use qualnav::replay::{Decision, ReplayState, Replayer, TaughtMotion};
 use qualnav::route::Route;
 use qualnav::teach::{TeachStep, Teacher};
 use qualnav_scenes::Scene;
 use qualnav_sim::base::{BaseConfig, OdometryConfig};
+use qualnav_sim::census::Census;
 use qualnav_sim::physics::{GroundTruth, P3atConfig, PhysicsConfig, World};
 use qualnav_sim::render::Renderer;
 use qualnav_sim::seam::{self, SeamConfig, Simulation};
@@ -30,6 +31,7 @@ use qualnav_sim::teacher::{SimTeacher, TeacherConfig};
 use qualnav_sim::timing::{TimedCamera, TimedRenderer};
 use serde::Serialize;
 
+use crate::census::{CensusTally, FeatureCensus};
 use crate::metrics::{ErrorSample, PathMetrics, PoseSample, path_metrics, thin};
 use crate::spec::TrialSpec;
 
@@ -193,6 +195,8 @@ pub struct TrialResult {
     pub metrics: PathMetrics,
     pub wall: WallTime,
     pub paper: crate::spec::PaperResult,
+    /// What the features lay on (see [`crate::census`]).
+    pub census: FeatureCensus,
     /// The replay's dead zone, pixels (§II-D), for drawing the decision space.
     #[serde(skip)]
     pub dead_zone_px: f32,
@@ -215,6 +219,41 @@ fn sample(truth: &GroundTruth) -> PoseSample {
         z_m: t[2],
         yaw_deg: truth.world_from_robot.yaw_rad().to_degrees(),
     }
+}
+
+/// How the robot moved in each segment of `route` while it was taught: the path length
+/// of the ground truth between the segment's first and milestone frame times, and its net
+/// heading change (a segment is short enough to turn one way only; summing the truth's
+/// sample-to-sample changes would add up the chassis' jitter).
+fn segment_motion(route: &Route, truth: &[GroundTruth]) -> Vec<TaughtMotion> {
+    route
+        .segments
+        .iter()
+        .map(|seg| {
+            let inside: Vec<&GroundTruth> = truth
+                .iter()
+                .filter(|g| g.time_s >= seg.first_time_s && g.time_s <= seg.milestone_time_s)
+                .collect();
+            let length_m = inside
+                .windows(2)
+                .map(|pair| {
+                    let (a, b) = (pair[0].world_from_robot, pair[1].world_from_robot);
+                    let d = [0, 1, 2].map(|k| b.translation_m[k] - a.translation_m[k]);
+                    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+                })
+                .sum();
+            let turn_deg = match (inside.first(), inside.last()) {
+                (Some(a), Some(b)) => {
+                    let turn = b.world_from_robot.yaw_rad() - a.world_from_robot.yaw_rad();
+                    let wrapped = (turn + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                        - std::f64::consts::PI;
+                    wrapped.abs().to_degrees()
+                }
+                _ => 0.0,
+            };
+            TaughtMotion { length_m, turn_deg }
+        })
+        .collect()
 }
 
 /// Trajectories are kept at this spacing (the physics records 240 samples a second).
@@ -306,6 +345,8 @@ pub fn run_trial_observed(
     sim.set_teacher(teacher);
     let renderer =
         Renderer::new(&scene, &camera_model).map_err(|e| RunError::Render(e.to_string()))?;
+    let census = Census::new(&scene, &camera_model).map_err(|e| RunError::Render(e.to_string()))?;
+    let mut tally = CensusTally::new(census);
     let adapter = qualnav_sim::render::Gpu::shared()
         .map(|g| g.describe())
         .unwrap_or_else(|e| e.to_string());
@@ -320,7 +361,9 @@ pub fn run_trial_observed(
         |frame, step| {
             teach_frames += 1;
             // The physics stands at this frame's exposure until the next frame is asked for.
-            observer.teach_frame(frame, step, &shared.borrow().ground_truth());
+            let truth = shared.borrow().ground_truth();
+            tally.teach_frame(&truth.world_from_robot, frame.time_s, step);
+            observer.teach_frame(frame, step, &truth);
             progress(&Progress {
                 phase: "teach",
                 frame: teach_frames,
@@ -344,7 +387,9 @@ pub fn run_trial_observed(
         let samples: Vec<PoseSample> = sim.truth().iter().map(sample).collect();
         (sim.time_s(), thin(&samples, SAMPLE_SPACING_M))
     };
+    let taught_motion = segment_motion(&route, shared.borrow().truth());
     drop(shared);
+    tally.taught(&route);
     observer.taught(&route, &taught);
     log::debug!(
         "{}: taught {} segments from {teach_frames} frames in {teach_time_s:.1} s simulated",
@@ -388,8 +433,11 @@ pub fn run_trial_observed(
     let (shared, camera, mut base, _clock) =
         seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));
     let mut camera = TimedCamera(camera, camera_time.clone());
+    let mut replay_config = spec.replay_config();
+    // The simulated person's odometry: how the robot moved in each taught segment.
+    replay_config.taught_segments = taught_motion;
     let mut replayer =
-        Replayer::new(route, spec.replay_config()).map_err(|e| RunError::Replay(e.to_string()))?;
+        Replayer::new(route, replay_config).map_err(|e| RunError::Replay(e.to_string()))?;
     let segments = replayer.route().segments.len();
     let mut decisions = Vec::new();
     let mut stops = 0usize;
@@ -400,7 +448,9 @@ pub fn run_trial_observed(
             stops += 1;
         }
         last_state = d.state;
-        observer.replay_frame(frame, d, &shared.borrow().ground_truth());
+        let truth = shared.borrow().ground_truth();
+        tally.replay_frame(&truth.world_from_robot, frame.time_s, d);
+        observer.replay_frame(frame, d, &truth);
         decisions.push(DecisionRow {
             frame: d.frame_index,
             time_s: frame.time_s,
@@ -483,6 +533,7 @@ pub fn run_trial_observed(
             navigation_s: total - camera_s,
         },
         paper: spec.paper.clone(),
+        census: tally.finish(),
         dead_zone_px: spec.replay_config().control.dead_zone_px,
         taught,
         replayed,

@@ -160,6 +160,16 @@ pub struct ReplayConfig {
     /// noise seed, lost at 77/128 as the tracked share of stored features fell to 8/31).
     /// Default None (the taught-time guard).
     pub taught_speed_mps: Option<f64>,
+    /// How the robot moved in each segment of the route while it was taught (from
+    /// odometry, or the simulator's ground truth), one per segment; empty when unknown.
+    /// When given, the milestone guard spans each segment's own motion instead of taught
+    /// time × `taught_speed_mps`: the teacher slows down for bends and comes to rest at
+    /// the end of the path, so the taught time overstates those segments' lengths, and a
+    /// guard that makes the robot drive the overstated length carries it wide through
+    /// the bend and past the end of the path (by about 0.5 m at the paper's speeds).
+    /// Not read from trial files: whoever taught the route fills it in.
+    #[serde(skip)]
+    pub taught_segments: Vec<TaughtMotion>,
     /// While driving, a feature whose frame-to-frame displacement differs from the
     /// median displacement of the tracked features by more than this, pixels, has
     /// slipped to a wrong place and is dropped (as lost). A turn moves every feature by
@@ -228,6 +238,7 @@ impl Default for ReplayConfig {
             acquire_search_px: vec![-8.0, 8.0, -16.0, 16.0, -24.0, 24.0],
             min_segment_fraction: 1.0,
             taught_speed_mps: None,
+            taught_segments: Vec::new(),
             min_segment_length_fraction: 0.8,
             max_motion_deviation_px: 6.0,
             acquire_scan_x_px: 0,
@@ -237,6 +248,15 @@ impl Default for ReplayConfig {
             acquire_neighbours: 0,
         }
     }
+}
+
+/// How the robot moved during one taught segment (see `ReplayConfig::taught_segments`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TaughtMotion {
+    /// Distance travelled, metres.
+    pub length_m: f64,
+    /// Heading change (its absolute value), degrees.
+    pub turn_deg: f64,
 }
 
 /// Why replay could not go on.
@@ -460,6 +480,25 @@ impl Replayer {
                 "taught_speed_mps must be a positive speed, got {v}"
             )));
         }
+        let taught = &config.taught_segments;
+        if !taught.is_empty() && taught.len() != route.segments.len() {
+            return Err(ReplayError::Config(format!(
+                "taught_segments has {} entries for a route of {} segments",
+                taught.len(),
+                route.segments.len()
+            )));
+        }
+        if let Some((i, m)) = taught.iter().enumerate().find(|(_, m)| {
+            !(m.length_m.is_finite()
+                && m.length_m >= 0.0
+                && m.turn_deg.is_finite()
+                && m.turn_deg >= 0.0)
+        }) {
+            return Err(ReplayError::Config(format!(
+                "taught_segments[{i}] must have a finite length and turn >= 0, got {} m and {}°",
+                m.length_m, m.turn_deg
+            )));
+        }
         for (name, value) in fractions {
             if !(0.0..=1.0).contains(&value) {
                 return Err(ReplayError::Config(format!(
@@ -637,13 +676,25 @@ impl Replayer {
     }
 
     /// How long the robot must have driven in the current segment before its milestone
-    /// can be declared, seconds (see `min_segment_fraction`).
+    /// can be declared, seconds (see `min_segment_fraction`, `min_segment_length_fraction`
+    /// and `taught_segments`).
     fn min_driven_s(&self) -> f64 {
+        let replay_mps = self.config.control.forward_speed_mps;
+        if let Some(m) = self.config.taught_segments.get(self.segment) {
+            // Whichever takes longer at the replay's speeds: driving the segment's length
+            // or turning its angle. A segment taught turning in place has no length, and
+            // a turn moves every feature alike, so the heading-free error cannot mark its
+            // milestone (see the module docs): the guard must then cover the whole turn
+            // at the replay's turn rate, or each such milestone comes a little before the
+            // turn is done and the robot falls behind the route's heading.
+            let drive_s = self.config.min_segment_length_fraction * m.length_m / replay_mps;
+            let turn_s = m.turn_deg / self.config.control.turn_rate_dps;
+            return drive_s.max(turn_s);
+        }
         match self.config.taught_speed_mps {
             Some(taught_mps) => {
                 let seg = &self.route.segments[self.segment];
                 let taught_s = seg.milestone_time_s - seg.first_time_s;
-                let replay_mps = self.config.control.forward_speed_mps;
                 self.config.min_segment_length_fraction * taught_s * taught_mps / replay_mps
             }
             None => self.config.min_segment_fraction * self.route.settings.segment_duration_s,

@@ -19,7 +19,7 @@ mod support;
 
 use qualnav::drive::Frame;
 use qualnav::image::GrayImage;
-use qualnav::replay::{MilestoneEvent, ReplayConfig, ReplayState, Replayer};
+use qualnav::replay::{MilestoneEvent, ReplayConfig, ReplayState, Replayer, TaughtMotion};
 use qualnav::route::Route;
 use support::*;
 
@@ -272,4 +272,80 @@ fn knowing_the_taught_speed_the_guard_spans_the_taught_length() {
         taken_early(&route, &poses, &milestones),
         "with the taught-time guard the transient should end segment {SEGMENT} early: {milestones:?}"
     );
+}
+
+#[test]
+fn taught_segment_motion_sets_the_guard() {
+    // The guard spans each segment's own taught length when it is known (odometry while
+    // teaching): with the true lengths the milestone is taken where it was taught, as with
+    // the taught speed; with a length that understates segment 1, the transient at 55 %
+    // of it ends the segment early — the guard reads the given length, not the speed.
+    let scene = Scene::default();
+    let route = teach(&taught_frames(&scene));
+    let (frames, poses) = slow_replay(&scene);
+    let start = frame_at(taught_z_m(&route, SEGMENT - 1));
+    let segment_frames = frame_at(taught_z_m(&route, SEGMENT)) - start;
+    let from = start + segment_frames * 55 / 100;
+    let motion: Vec<TaughtMotion> = route
+        .segments
+        .iter()
+        .map(|s| TaughtMotion {
+            length_m: (s.milestone_time_s - s.first_time_s) * SPEED_MPS,
+            turn_deg: 0.0,
+        })
+        .collect();
+    let true_lengths = ReplayConfig {
+        max_motion_deviation_px: 0.0,
+        control: qualnav::control::ControlConfig {
+            forward_speed_mps: SLOW * SPEED_MPS,
+            ..Default::default()
+        },
+        taught_segments: motion.clone(),
+        ..ReplayConfig::default()
+    };
+    let guarded = replay_with_slips(&route, true_lengths.clone(), &frames, from, from + 10);
+    assert_all_near(&route, &poses, &guarded);
+    let mut short = motion;
+    short[SEGMENT].length_m *= 0.4;
+    let understated = ReplayConfig {
+        taught_segments: short,
+        ..true_lengths
+    };
+    let (milestones, _) = replay_with_slips(&route, understated, &frames, from, from + 10);
+    assert!(
+        taken_early(&route, &poses, &milestones),
+        "an understated length should let the transient end segment {SEGMENT} early: {milestones:?}"
+    );
+}
+
+#[test]
+fn taught_segments_must_match_the_route() {
+    let scene = Scene::default();
+    let route = teach(&taught_frames(&scene));
+    let n = route.segments.len();
+    let ok = TaughtMotion {
+        length_m: 0.5,
+        turn_deg: 0.0,
+    };
+    let bad = |length_m, turn_deg| TaughtMotion { length_m, turn_deg };
+    for (motion, needle) in [
+        (vec![ok; n + 1], "entries for a route of"),
+        (
+            [vec![bad(f64::NAN, 0.0)], vec![ok; n - 1]].concat(),
+            "taught_segments[0]",
+        ),
+        (
+            [vec![ok; n - 1], vec![bad(0.5, -1.0)]].concat(),
+            "turn >= 0",
+        ),
+    ] {
+        let config = ReplayConfig {
+            taught_segments: motion,
+            ..ReplayConfig::default()
+        };
+        let err = Replayer::new(route.clone(), config)
+            .err()
+            .expect("rejected");
+        assert!(err.to_string().contains(needle), "{err}");
+    }
 }

@@ -8,11 +8,13 @@
 //! | `base` | velocity commands → wheel speeds: latency, acceleration limits, odometry |
 //! | `teacher` | the simulated person who drives the taught path |
 //! | `camera` | the camera model: mount, lens distortion, exposure, noise, presets |
+//! | `census` | what a pixel shows (ray casts into the scene): the feature census's truth |
 //! | `render` | the off-screen wgpu renderer (shadows, lighting, sky, sensor pass) |
 //! | `seam` | `Simulation` and its `Camera`/`Base`/`Clock` implementations |
 
 pub mod base;
 pub mod camera;
+pub mod census;
 pub mod physics;
 pub mod render;
 pub mod seam;

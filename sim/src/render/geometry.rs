@@ -8,6 +8,7 @@ use qualnav_scenes::texture::{self, Texture};
 use qualnav_scenes::{Material, OccluderShape, Pose, Scene, TextureName};
 
 use super::RenderError;
+use crate::census::Surface;
 
 /// One vertex as the shaders read it.
 #[repr(C)]
@@ -246,6 +247,15 @@ pub struct WorldMesh {
     pub layers: Layers,
     /// Static objects with a texture (for the benchmark's description).
     pub textured_objects: usize,
+    /// Each static object's vertices in `statics` and the kind of surface it is (for
+    /// the feature census).
+    pub spans: Vec<SurfaceSpan>,
+}
+
+/// One static object's run of vertices and what kind of surface it is.
+pub struct SurfaceSpan {
+    pub vertices: std::ops::Range<usize>,
+    pub surface: Surface,
 }
 
 /// Builds every surface of `scene`.
@@ -253,6 +263,7 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
     let mut layers = Layers::default();
     let mut statics = Vec::new();
     let mut objects = 0;
+    let mut spans = Vec::new();
     let painter = |layers: &mut Layers, m: &Material| {
         let layer = layers.layer(scene, m)?;
         Ok::<_, RenderError>((layer, m.tint, m.tile_m))
@@ -281,10 +292,15 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         let uv_l = uvs(&p, left);
         p.triangle(left, uv_l);
         place(&mut statics[start..], &ramp.pose);
+        spans.push(SurfaceSpan {
+            vertices: start..statics.len(),
+            surface: Surface::Ground,
+        });
         objects += 1;
     }
     for hf in &scene.heightfields {
         let (layer, tint, tile) = painter(&mut layers, &hf.material)?;
+        let start = statics.len();
         let mut p = Painter {
             out: &mut statics,
             tint,
@@ -324,6 +340,10 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
                 }
             }
         }
+        spans.push(SurfaceSpan {
+            vertices: start..statics.len(),
+            surface: Surface::Ground,
+        });
     }
     for b in &scene.boxes {
         let (layer, tint, tile) = painter(&mut layers, &b.material)?;
@@ -336,6 +356,10 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         }
         .cuboid(b.size_m);
         place(&mut statics[start..], &b.pose);
+        spans.push(SurfaceSpan {
+            vertices: start..statics.len(),
+            surface: Surface::of_static(b.material.texture),
+        });
         objects += 1;
     }
     for cy in &scene.cylinders {
@@ -349,6 +373,10 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         }
         .cylinder(cy.radius_m, cy.height_m);
         place(&mut statics[start..], &cy.pose);
+        spans.push(SurfaceSpan {
+            vertices: start..statics.len(),
+            surface: Surface::of_static(cy.material.texture),
+        });
         objects += 1;
     }
     for b in &scene.billboards {
@@ -366,6 +394,10 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         p.quad([-w / 2.0, 0.0, h], [w, 0.0, 0.0], [0.0, 0.0, -h]);
         p.two_sided(start);
         place(&mut statics[start..], &b.pose);
+        spans.push(SurfaceSpan {
+            vertices: start..statics.len(),
+            surface: Surface::of_static(b.material.texture),
+        });
         objects += 1;
     }
     for mesh in &scene.meshes {
@@ -395,6 +427,10 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         // Files wind their triangles either way and need not be closed.
         p.two_sided(start);
         place(&mut statics[start..], &mesh.pose);
+        spans.push(SurfaceSpan {
+            vertices: start..statics.len(),
+            surface: Surface::of_static(mesh.material.texture),
+        });
         objects += 1;
     }
 
@@ -407,6 +443,7 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
     planes.sort_by(|a, b| b.z_m.total_cmp(&a.z_m));
     for plane in planes {
         let (layer, tint, tile) = painter(&mut layers, &plane.material)?;
+        let start = statics.len();
         let mut p = Painter {
             out: &mut statics,
             tint,
@@ -420,6 +457,10 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
             [sx, 0.0, 0.0],
             [0.0, sy, 0.0],
         );
+        spans.push(SurfaceSpan {
+            vertices: start..statics.len(),
+            surface: Surface::Ground,
+        });
     }
     let mut occluders = Vec::new();
     for o in &scene.occluders {
@@ -446,6 +487,7 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         occluders,
         layers,
         textured_objects: objects,
+        spans,
     })
 }
 

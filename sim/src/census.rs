@@ -1,0 +1,306 @@
+//! What a pixel of a simulated frame shows: a ray cast from the camera through the pixel
+//! into the scene's triangles (the same triangles the renderer draws), with the kind of
+//! surface it hits first. This is the ground truth behind a trial's *feature census* —
+//! what the tracked features lie on (ground, structure, vegetation, a moving occluder or
+//! sky) — and behind telling a feature found at its taught place from one matched onto
+//! something else.
+
+use qualnav::klt::Point;
+use qualnav_scenes::{Occluder, Scene, TextureName};
+
+use crate::camera::{CameraModel, Pose3};
+use crate::physics::RigidPose;
+use crate::render::RenderError;
+use crate::render::geometry;
+
+/// The kind of surface a pixel shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Surface {
+    /// Ground planes, height fields and ramps: what the robot drives on.
+    Ground,
+    /// Every other static object that is not vegetation: buildings, cars, posts, kerbs.
+    Structure,
+    /// Static objects with a foliage or grass material: trees, bushes, hedges.
+    Vegetation,
+    /// A moving occluder (pedestrian, vehicle).
+    Occluder,
+    /// Nothing within reach: the sky.
+    Sky,
+}
+
+impl Surface {
+    /// Every kind, in display order.
+    pub const ALL: [Surface; 5] = [
+        Surface::Ground,
+        Surface::Structure,
+        Surface::Vegetation,
+        Surface::Occluder,
+        Surface::Sky,
+    ];
+
+    /// A short lower-case name (`ground`, ...), e.g. for tables.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Surface::Ground => "ground",
+            Surface::Structure => "structure",
+            Surface::Vegetation => "vegetation",
+            Surface::Occluder => "occluder",
+            Surface::Sky => "sky",
+        }
+    }
+
+    /// The kind of a static object's surface with this material's procedural texture.
+    pub(crate) fn of_static(texture: Option<TextureName>) -> Surface {
+        match texture {
+            Some(TextureName::Foliage | TextureName::Grass) => Surface::Vegetation,
+            _ => Surface::Structure,
+        }
+    }
+}
+
+/// What a ray hit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub surface: Surface,
+    /// The point hit, world coordinates, metres; `None` for the sky.
+    pub point_m: Option<[f64; 3]>,
+}
+
+type Triangle = [[f64; 3]; 3];
+
+/// One static object's triangles and their bounding box.
+struct Object {
+    surface: Surface,
+    min: [f64; 3],
+    max: [f64; 3],
+    triangles: Vec<Triangle>,
+}
+
+/// Rays are followed this far, metres; beyond it is sky.
+const MAX_RANGE_M: f64 = 10_000.0;
+
+/// Ray casts against a scene seen through one camera.
+pub struct Census {
+    camera: CameraModel,
+    objects: Vec<Object>,
+    /// Each occluder with its triangles in its own frame (as the renderer moves them).
+    occluders: Vec<(Occluder, Vec<Triangle>)>,
+}
+
+impl Census {
+    /// The scene's triangles, grouped by object, for `camera`.
+    pub fn new(scene: &Scene, camera: &CameraModel) -> Result<Census, RenderError> {
+        let mesh = geometry::build(scene)?;
+        let triangles_of = |vertices: &[geometry::Vertex]| -> Vec<Triangle> {
+            vertices
+                .chunks_exact(3)
+                .map(|t| [0, 1, 2].map(|k| t[k].position.map(f64::from)))
+                .collect()
+        };
+        let objects = mesh
+            .spans
+            .iter()
+            .map(|span| {
+                let triangles = triangles_of(&mesh.statics[span.vertices.clone()]);
+                let (mut min, mut max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+                for p in triangles.iter().flatten() {
+                    for k in 0..3 {
+                        min[k] = min[k].min(p[k]);
+                        max[k] = max[k].max(p[k]);
+                    }
+                }
+                Object {
+                    surface: span.surface,
+                    min,
+                    max,
+                    triangles,
+                }
+            })
+            .collect();
+        let occluders = scene
+            .occluders
+            .iter()
+            .cloned()
+            .zip(mesh.occluders.iter().map(|v| triangles_of(v)))
+            .collect();
+        Ok(Census {
+            camera: camera.clone(),
+            objects,
+            occluders,
+        })
+    }
+
+    /// The camera frame of a robot at `world_from_robot` (the physics' pose, as the
+    /// renderer is given it).
+    fn world_from_camera(&self, world_from_robot: &RigidPose) -> Pose3 {
+        let [x, y, z, w] = world_from_robot.rotation_xyzw;
+        Pose3::from_quaternion([w, x, y, z], world_from_robot.translation_m)
+            .compose(&self.camera.mount.robot_from_camera())
+    }
+
+    /// What the pixel at `pixel` (the tracker's coordinates: pixel centres at integers)
+    /// shows at simulated time `time_s` to the camera of a robot at `world_from_robot`.
+    pub fn look(&self, world_from_robot: &RigidPose, time_s: f64, pixel: Point) -> Hit {
+        let world_from_camera = self.world_from_camera(world_from_robot);
+        let f = self.camera.focal_px();
+        let [cx, cy] = self.camera.principal_point();
+        // The renderer's image spans [0, width]: pixel i's centre is at i + 0.5.
+        let xd = (f64::from(pixel.x) + 0.5 - cx) / f;
+        let yd = (f64::from(pixel.y) + 0.5 - cy) / f;
+        let [xu, yu] = self.camera.undistort(xd, yd);
+        let r = &world_from_camera.rotation;
+        let d = [0, 1, 2].map(|i| r[i][0] * xu + r[i][1] * yu + r[i][2]);
+        self.cast(world_from_camera.translation_m, d, time_s)
+    }
+
+    /// Where `point_m` (world) appears in the frame of a robot at `world_from_robot`, in
+    /// the tracker's pixel coordinates; `None` behind the camera.
+    pub fn project(&self, world_from_robot: &RigidPose, point_m: [f64; 3]) -> Option<Point> {
+        let camera_from_world = self.world_from_camera(world_from_robot).inverse();
+        let [u, v] = self
+            .camera
+            .project(camera_from_world.transform_point(point_m))?;
+        Some(Point::new((u - 0.5) as f32, (v - 0.5) as f32))
+    }
+
+    /// The first surface along the ray `origin + t·dir`, t > 0.
+    fn cast(&self, origin: [f64; 3], dir: [f64; 3], time_s: f64) -> Hit {
+        let mut best = (MAX_RANGE_M, Surface::Sky);
+        for object in &self.objects {
+            if !ray_meets_box(origin, dir, object.min, object.max, best.0) {
+                continue;
+            }
+            for t in &object.triangles {
+                if let Some(at) = ray_triangle(origin, dir, t)
+                    && at < best.0
+                {
+                    best = (at, object.surface);
+                }
+            }
+        }
+        for (occluder, triangles) in &self.occluders {
+            // Into the occluder's frame: bottom-face centre at the origin, x along travel.
+            let pose = occluder.pose_at(time_s);
+            let (s, c) = pose.yaw_deg.to_radians().sin_cos();
+            let o = [0, 1, 2].map(|k| origin[k] - pose.position_m[k]);
+            let local_o = [c * o[0] + s * o[1], -s * o[0] + c * o[1], o[2]];
+            let local_d = [c * dir[0] + s * dir[1], -s * dir[0] + c * dir[1], dir[2]];
+            for t in triangles {
+                if let Some(at) = ray_triangle(local_o, local_d, t)
+                    && at < best.0
+                {
+                    best = (at, Surface::Occluder);
+                }
+            }
+        }
+        let (t, surface) = best;
+        Hit {
+            surface,
+            point_m: (surface != Surface::Sky).then(|| [0, 1, 2].map(|k| origin[k] + t * dir[k])),
+        }
+    }
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// The ray parameter t > 0 where `origin + t·dir` crosses triangle `t` (either side),
+/// Möller–Trumbore.
+fn ray_triangle(origin: [f64; 3], dir: [f64; 3], tri: &Triangle) -> Option<f64> {
+    let e1 = sub(tri[1], tri[0]);
+    let e2 = sub(tri[2], tri[0]);
+    let p = cross(dir, e2);
+    let det = dot(e1, p);
+    if det.abs() < 1e-12 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = sub(origin, tri[0]);
+    let u = dot(s, p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = cross(s, e1);
+    let v = dot(dir, q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    let t = dot(e2, q) * inv;
+    (t > 1e-6).then_some(t)
+}
+
+/// Whether the ray meets the box [min, max] before `t_max` (slab test).
+fn ray_meets_box(
+    origin: [f64; 3],
+    dir: [f64; 3],
+    min: [f64; 3],
+    max: [f64; 3],
+    t_max: f64,
+) -> bool {
+    let (mut t0, mut t1) = (0.0f64, t_max);
+    for k in 0..3 {
+        // Planes and flat quads have zero thickness: pad the box a little.
+        let (lo, hi) = (min[k] - 1e-6, max[k] + 1e-6);
+        if dir[k].abs() < 1e-15 {
+            if origin[k] < lo || origin[k] > hi {
+                return false;
+            }
+            continue;
+        }
+        let (a, b) = ((lo - origin[k]) / dir[k], (hi - origin[k]) / dir[k]);
+        t0 = t0.max(a.min(b));
+        t1 = t1.min(a.max(b));
+        if t0 > t1 {
+            return false;
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ray_hits_a_triangle_from_either_side_and_misses_beside_it() {
+        let tri = [[0.0, -1.0, -1.0], [0.0, 1.0, -1.0], [0.0, 0.0, 1.0]];
+        assert_eq!(
+            ray_triangle([-2.0, 0.0, 0.0], [1.0, 0.0, 0.0], &tri),
+            Some(2.0)
+        );
+        assert_eq!(
+            ray_triangle([3.0, 0.0, 0.0], [-1.0, 0.0, 0.0], &tri),
+            Some(3.0)
+        );
+        assert_eq!(ray_triangle([-2.0, 0.0, 1.5], [1.0, 0.0, 0.0], &tri), None);
+        assert_eq!(ray_triangle([2.0, 0.0, 0.0], [1.0, 0.0, 0.0], &tri), None);
+    }
+
+    #[test]
+    fn the_box_test_rejects_boxes_behind_beside_and_beyond_reach() {
+        let (min, max) = ([1.0, -1.0, -1.0], [2.0, 1.0, 1.0]);
+        assert!(ray_meets_box([0.0; 3], [1.0, 0.0, 0.0], min, max, 10.0));
+        assert!(!ray_meets_box([0.0; 3], [-1.0, 0.0, 0.0], min, max, 10.0));
+        assert!(!ray_meets_box(
+            [0.0, 3.0, 0.0],
+            [1.0, 0.0, 0.0],
+            min,
+            max,
+            10.0
+        ));
+        assert!(!ray_meets_box([0.0; 3], [1.0, 0.0, 0.0], min, max, 0.5));
+    }
+}
