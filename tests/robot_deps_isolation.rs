@@ -4,7 +4,10 @@
 //! they must be there (so this test can tell the difference). Likewise the Rerun SDK:
 //! only `--features rerun` brings it (about 350 crates: arrow, tokio, tonic, ...).
 //!
-//! Runs `cargo tree --offline` on the workspace: no network, a second or so.
+//! Runs `cargo tree --locked` on the workspace: a second or so once the crates are in
+//! Cargo's cache. Not `--offline`: on a fresh machine whose cache never held the Rerun
+//! SDK's crates (the default build does not need them) cargo must fetch them from the
+//! registry first, exactly as `cargo build --features rerun` would.
 
 use std::process::Command;
 
@@ -26,7 +29,7 @@ fn tree(features: &[&str]) -> Vec<String> {
     let mut cmd = Command::new(env!("CARGO"));
     cmd.current_dir(env!("CARGO_MANIFEST_DIR")).args([
         "tree",
-        "--offline",
+        "--locked",
         "-p",
         "qualnav-cli",
         "-e",
