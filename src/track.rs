@@ -31,9 +31,9 @@ Output (CSV, header first, to stdout unless --out is given):
   status   `tracked` or `lost`; a lost feature stays lost
   alpha,beta  the window's gain and bias (FRAME0 ≈ alpha·frame + beta)
   residue  mean absolute intensity difference of the matched windows
-  contrast standard deviation of the feature's window in FRAME0; a feature is lost
-           when its residue exceeds both 8 and 0.5 × contrast (a wrong match has a
-           residue of about 1.1 × contrast)
+  contrast standard deviation of the feature's window in FRAME0 about its best-fitting
+           plane; a feature is lost when its residue exceeds both 8 and 0.4 × contrast
+           (a wrong match has a residue of about 1.1 × contrast)
   reason   why a feature was lost: out_of_image, small_determinant, large_residue,
            not_converged (empty while tracked)
 

@@ -40,6 +40,15 @@ impl SurfaceCounts {
         } += 1;
     }
 
+    /// Adds `other`'s counts to these.
+    pub fn merge(&mut self, other: &SurfaceCounts) {
+        self.ground += other.ground;
+        self.structure += other.structure;
+        self.vegetation += other.vegetation;
+        self.occluder += other.occluder;
+        self.sky += other.sky;
+    }
+
     pub fn total(&self) -> usize {
         self.ground + self.structure + self.vegetation + self.occluder + self.sky
     }

@@ -637,21 +637,46 @@ pub struct SeedRuns<'a> {
     pub runs: Vec<(u64, Result<&'a TrialResult, &'a str>)>,
 }
 
-/// The across-seeds section of the summary: per trial, how many seeds finished, and
-/// each seed's outcome, milestones and errors. One run of an outdoor trial is not a
+/// The across-seeds section of the summary: per trial, how many seeds finished, the
+/// median and 90th percentile of the finished runs' max and final errors, where the
+/// stored features lay and how many found ones were off target (all seeds together),
+/// and each seed's outcome, milestones and errors. One run of an outdoor trial is not a
 /// verdict (outcomes move with the sensor noise): this is.
 pub fn seeds_md(groups: &[SeedRuns]) -> String {
     let mut s = String::from(
         "\n## Across seeds\n\nThe same trial with different sensor-noise seeds (`qualnav batch --seeds N`; \
-         the seed is the only thing that changes). Per seed: outcome, segments reached, max / final error m.\n\n\
-         | trial | paper: outcome | finished | per seed |\n|---|---|---|---|\n",
+         the seed is the only thing that changes). Errors m: median / 90th percentile (nearest rank) over the \
+         finished runs. Census over all seeds: where the stored features lay, and the share of those found at \
+         replay segment starts that were off target. Per seed: outcome, segments reached, max / final error m.\n\n\
+         | trial | paper: outcome | finished | max error | final error | stored on | off target | per seed |\n\
+         |---|---|---|---|---|---|---|---|\n",
     );
     for g in groups {
-        let finished = g
-            .runs
+        let ran: Vec<&TrialResult> = g.runs.iter().filter_map(|(_, r)| r.ok()).collect();
+        let finished: Vec<&TrialResult> = ran
             .iter()
-            .filter(|(_, r)| matches!(r, Ok(r) if r.replay.outcome == Outcome::Finished))
-            .count();
+            .copied()
+            .filter(|r| r.replay.outcome == Outcome::Finished)
+            .collect();
+        let spread = |values: Vec<f64>| {
+            median_and_p90(values)
+                .map(|(m, p)| format!("{m:.2} / {p:.2}"))
+                .unwrap_or_else(|| "—".into())
+        };
+        let max_error = spread(finished.iter().map(|r| r.metrics.max_error_m).collect());
+        let final_error = spread(finished.iter().map(|r| r.metrics.final_error_m).collect());
+        let mut stored = crate::census::SurfaceCounts::default();
+        let (mut found, mut off) = (0, 0);
+        for r in &ran {
+            stored.merge(&r.census.teach_stored);
+            found += r.census.replay_found.total();
+            off += r.census.replay_off_target.total();
+        }
+        let off_target = if found == 0 {
+            "—".to_string()
+        } else {
+            format!("{:.0} % of {found}", 100.0 * off as f64 / found as f64)
+        };
         let per_seed: Vec<String> = g
             .runs
             .iter()
@@ -669,14 +694,32 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
             .collect();
         let _ = writeln!(
             s,
-            "| {} | {} | **{finished}/{}** | {} |",
+            "| {} | {} | **{}/{}** | {max_error} | {final_error} | {} | {off_target} | {} |",
             g.name,
             g.paper.outcome_text(),
+            finished.len(),
             g.runs.len(),
+            stored.shares(),
             per_seed.join(" · ")
         );
     }
     s
+}
+
+/// The median and the 90th percentile (nearest rank) of `values`; None when empty.
+fn median_and_p90(mut values: Vec<f64>) -> Option<(f64, f64)> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    let median = if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        (values[n / 2 - 1] + values[n / 2]) / 2.0
+    };
+    let rank = (0.9 * n as f64).ceil() as usize;
+    Some((median, values[rank.clamp(1, n) - 1]))
 }
 
 fn opt(v: Option<f64>, unit: &str) -> String {
@@ -805,6 +848,15 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_and_p90_use_the_middle_and_the_nearest_rank() {
+        assert_eq!(median_and_p90(vec![]), None);
+        assert_eq!(median_and_p90(vec![3.0]), Some((3.0, 3.0)));
+        assert_eq!(median_and_p90(vec![4.0, 1.0, 2.0, 3.0]), Some((2.5, 4.0)));
+        let ten: Vec<f64> = (1..=10).rev().map(f64::from).collect();
+        assert_eq!(median_and_p90(ten), Some((5.5, 9.0)));
+    }
     use crate::metrics::PathMetrics;
     use crate::runner::{
         FeatureSample, Outcome, ReplaySummary, TeachSummary, TrialResult, WallTime,

@@ -428,8 +428,9 @@ pub fn run_trial_observed(
         spec.camera.rate_hz,
         limit_s,
     )?;
-    let renderer =
+    let mut renderer =
         Renderer::new(&scene, &camera_model).map_err(|e| RunError::Render(e.to_string()))?;
+    renderer.set_lighting_delay_s(spec.replay.lighting_delay_s);
     let (shared, camera, mut base, _clock) =
         seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));
     let mut camera = TimedCamera(camera, camera_time.clone());

@@ -157,6 +157,11 @@ pub struct ReplaySpec {
     /// The replay is cut off after this much simulated time, seconds (a trial that
     /// goes wrong must end). Default: 3 × path length / forward speed + 60 s.
     pub time_limit_s: Option<f64>,
+    /// The replay happens this many seconds after the teaching, as far as the scene's
+    /// lighting schedule goes: e.g. a route taught in the evening sun and replayed as it
+    /// sets (the simulation clock itself restarts at 0 for the replay). Default 0.
+    #[serde(default)]
+    pub lighting_delay_s: f64,
 }
 
 /// Navigator parameter overrides (the nav crate's serde configs; their `Default` is the
@@ -459,6 +464,13 @@ impl TrialSpec {
         positive("replay.turn_rate_dps", self.replay.turn_rate_dps)?;
         if let Some(t) = self.replay.time_limit_s {
             positive("replay.time_limit_s", t)?;
+        }
+        let delay = self.replay.lighting_delay_s;
+        if !(delay.is_finite() && (0.0..=86_400.0).contains(&delay)) {
+            return Err(invalid(
+                "replay.lighting_delay_s",
+                format!("expected seconds from 0 to 86400 (a day), got {delay}"),
+            ));
         }
         let o = self.replay.start_offset;
         if !(o.lateral_m.is_finite() && o.lateral_m.abs() <= 10.0) {

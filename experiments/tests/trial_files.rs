@@ -192,3 +192,21 @@ fn quick_cuts_the_path_to_its_first_metres() {
     assert!((q.path_length_m() - 3.0).abs() < 1e-12);
     assert_eq!(spec.quick(100.0), spec);
 }
+
+#[test]
+fn lighting_delay_must_be_finite_seconds_within_a_day() {
+    for bad in ["-5", "nan", "1e9"] {
+        let text = GOOD.replace(
+            "turn_rate_dps = 3.0",
+            &format!("turn_rate_dps = 3.0\nlighting_delay_s = {bad}"),
+        );
+        let e = parse(&text).unwrap_err();
+        assert_eq!(e.field(), Some("replay.lighting_delay_s"), "{bad}: {e}");
+        assert_eq!(e.line(), Some(12), "{bad}: {e}");
+    }
+    let text = GOOD.replace(
+        "turn_rate_dps = 3.0",
+        "turn_rate_dps = 3.0\nlighting_delay_s = 300",
+    );
+    assert_eq!(parse(&text).unwrap().replay.lighting_delay_s, 300.0);
+}

@@ -85,7 +85,7 @@ fn features_tracked_into_an_unrelated_photograph_are_lost() {
 #[test]
 fn the_scaled_limit_still_rejects_what_the_absolute_limit_rejects_in_unrelated_images() {
     // Scaling the limit up for strong windows must not let mistracks through: on the
-    // unrelated pairs it keeps no more than the absolute limit alone plus a few.
+    // unrelated pairs it keeps no more than the absolute limit alone, give or take two.
     let absolute_only = KltConfig {
         max_relative_residue: 0.0,
         ..KltConfig::default()
@@ -103,5 +103,5 @@ fn the_scaled_limit_still_rejects_what_the_absolute_limit_rejects_in_unrelated_i
             .sum::<usize>()
     };
     let (abs, scaled) = (kept(&absolute_only), kept(&KltConfig::default()));
-    assert!(scaled <= abs + 8, "scaled {scaled}, absolute {abs}");
+    assert!(scaled <= abs + 2, "scaled {scaled}, absolute {abs}");
 }

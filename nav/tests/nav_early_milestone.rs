@@ -125,6 +125,26 @@ fn taken_early(route: &Route, poses: &[Pose], milestones: &[MilestoneEvent]) -> 
     error.is_none_or(|e| e < -TOLERANCE_M)
 }
 
+/// Replays with the transient slips from frame `from` for 10 frames: with `guarded` every
+/// milestone must be taken near where it was taught, with `unguarded` segment `SEGMENT`
+/// must end early (`why` says which guard it lacks).
+fn guard_holds_where_unguarded_ends_early(
+    route: &Route,
+    (frames, poses): (&[Frame], &[Pose]),
+    from: usize,
+    guarded: ReplayConfig,
+    unguarded: ReplayConfig,
+    why: &str,
+) {
+    let run = replay_with_slips(route, guarded, frames, from, from + 10);
+    assert_all_near(route, poses, &run);
+    let (milestones, _) = replay_with_slips(route, unguarded, frames, from, from + 10);
+    assert!(
+        taken_early(route, poses, &milestones),
+        "{why}: the transient should end segment {SEGMENT} early: {milestones:?}"
+    );
+}
+
 /// Copies, inside the square of half side `half` around `center`, each pixel from `shift`
 /// pixels to its left: the texture there appears moved right by `shift`.
 fn slide_texture(image: &mut GrayImage, center: (f32, f32), half: i64, shift: i64) {
@@ -202,17 +222,17 @@ fn a_transient_rise_early_in_a_segment_is_not_the_milestone() {
         max_motion_deviation_px: 0.0,
         ..ReplayConfig::default()
     };
-    let guarded = replay_with_slips(&route, keep_slips.clone(), &frames, from, from + 10);
-    assert_all_near(&route, &poses, &guarded);
-
     let unguarded = ReplayConfig {
         min_segment_fraction: 0.0,
-        ..keep_slips
+        ..keep_slips.clone()
     };
-    let (milestones, _) = replay_with_slips(&route, unguarded, &frames, from, from + 10);
-    assert!(
-        taken_early(&route, &poses, &milestones),
-        "without the guard the transient should end segment {SEGMENT} early: {milestones:?}"
+    guard_holds_where_unguarded_ends_early(
+        &route,
+        (&frames, &poses),
+        from,
+        keep_slips,
+        unguarded,
+        "without the guard",
     );
 }
 
@@ -265,12 +285,13 @@ fn knowing_the_taught_speed_the_guard_spans_the_taught_length() {
         taught_speed_mps: Some(SPEED_MPS),
         ..by_time.clone()
     };
-    let guarded = replay_with_slips(&route, by_length, &frames, from, from + 10);
-    assert_all_near(&route, &poses, &guarded);
-    let (milestones, _) = replay_with_slips(&route, by_time, &frames, from, from + 10);
-    assert!(
-        taken_early(&route, &poses, &milestones),
-        "with the taught-time guard the transient should end segment {SEGMENT} early: {milestones:?}"
+    guard_holds_where_unguarded_ends_early(
+        &route,
+        (&frames, &poses),
+        from,
+        by_length,
+        by_time,
+        "with the taught-time guard",
     );
 }
 
@@ -303,18 +324,19 @@ fn taught_segment_motion_sets_the_guard() {
         taught_segments: motion.clone(),
         ..ReplayConfig::default()
     };
-    let guarded = replay_with_slips(&route, true_lengths.clone(), &frames, from, from + 10);
-    assert_all_near(&route, &poses, &guarded);
     let mut short = motion;
     short[SEGMENT].length_m *= 0.4;
     let understated = ReplayConfig {
         taught_segments: short,
-        ..true_lengths
+        ..true_lengths.clone()
     };
-    let (milestones, _) = replay_with_slips(&route, understated, &frames, from, from + 10);
-    assert!(
-        taken_early(&route, &poses, &milestones),
-        "an understated length should let the transient end segment {SEGMENT} early: {milestones:?}"
+    guard_holds_where_unguarded_ends_early(
+        &route,
+        (&frames, &poses),
+        from,
+        true_lengths,
+        understated,
+        "with an understated length",
     );
 }
 

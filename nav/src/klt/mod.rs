@@ -82,18 +82,22 @@ pub struct KltConfig {
     /// true matches of clean frames stay near 1 (`nav/tests/klt_robustness.rs`).
     pub max_residue: f32,
     /// The residue limit's part that scales with the window: a feature is kept while its
-    /// mean absolute residue is at most this multiple of σ(I), the standard deviation of
-    /// its window in the first image (even if that exceeds `max_residue`). A residue in
-    /// gray levels grows with the window's contrast for a true match too (the resampling
-    /// error of a subpixel shift, a small rotation or scale change is proportional to the
-    /// gradients), so an absolute limit alone rejects the strongest windows — the best
-    /// features — first. A wrong match is told by its residue *relative* to the contrast:
-    /// after the gain/bias fit of §III-A, αJ + β has the mean and σ of I, so the mean
-    /// absolute residue is about 0.8·σ(I)·√(2(1 − ρ)) for windows correlated at ρ: 1.13 σ
-    /// for an unrelated place (ρ = 0), 0.36 σ for ρ = 0.9. Default 0.4 (ρ ≈ 0.87): on the
-    /// real photographs of `nav/tests/klt_photos.rs` it reports lost 0.5 % of the tracks
-    /// that end within 0.5 px of the truth (an absolute limit of 8 alone: 19 %); 0.5 loses
-    /// none but keeps twice as many tracks into an unrelated photograph. 0 turns it off.
+    /// mean absolute residue is at most this multiple of the window's contrast — the
+    /// standard deviation of its window in the first image about the window's
+    /// best-fitting plane (even if that exceeds `max_residue`). A residue in gray levels
+    /// grows with the window's texture for a true match too (the resampling error of a
+    /// subpixel shift, a small rotation or scale change is proportional to it), so an
+    /// absolute limit alone rejects the strongest windows — the best features — first. A
+    /// wrong match is told by its residue *relative* to the contrast: after the gain/bias
+    /// fit of §III-A, αJ + β has the mean and σ of I, so the mean absolute residue is
+    /// about 0.8·σ·√(2(1 − ρ)) for windows correlated at ρ: 1.13 σ for an unrelated place,
+    /// 0.36 σ for ρ = 0.9. The plane is left out because a smooth brightness ramp
+    /// resamples without error at the right place and correlates highly with any similar
+    /// ramp elsewhere: its σ says nothing about a match. Default 0.4: on the real
+    /// photographs of `nav/tests/klt_photos.rs` it reports lost for their residue 11 of
+    /// 1300 tracks that end within 0.5 px of the truth (the absolute limit of 8 alone:
+    /// 215) and keeps no more tracks into an unrelated photograph than the absolute limit
+    /// (9 of 260). 0 turns it off.
     pub max_relative_residue: f32,
     /// A feature is lost when det(Z / (W·W)) falls below this, (intensity/pixel)⁴: the
     /// window has too little texture to solve Z d = e. Default 0.01.
@@ -230,8 +234,9 @@ pub struct Track {
     /// Mean absolute residue |I − (αJ + β)| over the final window, intensity levels
     /// (0 when the tracker never got a full window to compare).
     pub residue: f32,
-    /// σ(I), the standard deviation of the feature's window in the first image at full
-    /// resolution, intensity levels: the contrast the residue limit scales with
-    /// ([`KltConfig::max_relative_residue`]); 0 when the window was never sampled.
+    /// The window's contrast, intensity levels: the standard deviation of the feature's
+    /// window in the first image at full resolution about its best-fitting plane, which
+    /// the residue limit scales with ([`KltConfig::max_relative_residue`]); 0 when the
+    /// window was never sampled.
     pub contrast: f32,
 }

@@ -276,6 +276,25 @@ fn normal_equations<const N: usize>(s: &Scratch, alpha: f32, beta: f32) -> [f32;
     out
 }
 
+/// The standard deviation of a W×W window about its best-fitting plane: its texture,
+/// without the ramp. A window that is mostly a smooth brightness ramp fits a wrong place
+/// along any similar ramp almost perfectly after the gain/bias fit, and resamples
+/// without error at the right place, so its ramp must not raise the residue limit.
+fn texture_sigma(v: &[f32], n: usize, (mean, var, _): (f32, f32, f32)) -> f32 {
+    let h = (n / 2) as f32;
+    let (mut sx, mut sy) = (0.0f32, 0.0f32);
+    for (k, &value) in v.iter().enumerate() {
+        let (x, y) = ((k % n) as f32 - h, (k / n) as f32 - h);
+        sx += x * (value - mean);
+        sy += y * (value - mean);
+    }
+    // Σx² over the window (the same for y): n rows of Σ_{k=-h..h} k².
+    let sum_sq = n as f32 * (h * (h + 1.0) * (2.0 * h + 1.0) / 3.0);
+    let m = (n * n) as f32;
+    let plane_var = (sx * sx + sy * sy) / (sum_sq * m);
+    (var - plane_var).max(0.0).sqrt()
+}
+
 /// Gain α and bias β with I ≈ αJ + β over the window (§III-A), from the moments of I and J.
 fn gain_bias(model: Illumination, i_mom: (f32, f32, f32), j_mom: (f32, f32, f32)) -> (f32, f32) {
     let (mi, vi, sqi) = i_mom;
@@ -366,7 +385,7 @@ fn track_one<const N: usize>(
             }
             let i_mom = moments(&s.i_val[..m]);
             if finest {
-                contrast = i_mom.1.sqrt();
+                contrast = texture_sigma(&s.i_val[..m], n, i_mom);
             }
             let (start_dx, start_dy) = (dx, dy);
             let mut outcome = LevelOutcome::NotConverged;
@@ -500,6 +519,28 @@ mod tests {
             gain_bias(Illumination::Constant, moments(&i), moments(&j)),
             (1.0, 0.0)
         );
+    }
+
+    #[test]
+    fn texture_sigma_ignores_a_ramp_and_keeps_the_texture() {
+        let ramp = window(|k| 100.0 + 6.0 * (k % 7) as f32 - 4.0 * (k / 7) as f32);
+        assert!(texture_sigma(&ramp, 7, moments(&ramp)) < 1e-2);
+        let texture = window(|k| {
+            if (k % 7 + k / 7) % 2 == 0 {
+                80.0
+            } else {
+                120.0
+            }
+        });
+        let sigma = moments(&texture).1.sqrt();
+        assert!((texture_sigma(&texture, 7, moments(&texture)) - sigma).abs() < 0.05 * sigma);
+        let both: Vec<f32> = ramp
+            .iter()
+            .zip(&texture)
+            .map(|(a, b)| a + b - 100.0)
+            .collect();
+        let t = texture_sigma(&both, 7, moments(&both));
+        assert!((t - sigma).abs() < 0.05 * sigma, "{t} vs {sigma}");
     }
 
     #[test]

@@ -399,6 +399,9 @@ pub struct Renderer {
     gpu: Arc<Gpu>,
     camera: CameraModel,
     lighting: Lighting,
+    /// Seconds added to the simulated time when the lighting schedule is read (see
+    /// [`Renderer::set_lighting_delay_s`]).
+    lighting_delay_s: f64,
     sky: Sky,
     occluders: Vec<Occluder>,
     // Render target geometry (pixels) and focal length (pixels per normalised unit).
@@ -1016,6 +1019,7 @@ impl Renderer {
         let renderer = Renderer {
             camera: camera.clone(),
             lighting: scene.lighting.clone(),
+            lighting_delay_s: 0.0,
             sky: scene.sky.clone(),
             occluders: scene.occluders.clone(),
             render_size,
@@ -1112,6 +1116,13 @@ impl Renderer {
         &self.camera
     }
 
+    /// Reads the scene's lighting schedule `delay_s` seconds later than the simulated
+    /// time (0 by default): a run made that long after another one, later in the day, in
+    /// the same world. Occluders and clouds keep the simulated time.
+    pub fn set_lighting_delay_s(&mut self, delay_s: f64) {
+        self.lighting_delay_s = delay_s;
+    }
+
     /// The gain the next frame will be exposed with.
     pub fn gain(&self) -> f64 {
         self.gain
@@ -1127,7 +1138,7 @@ impl Renderer {
     /// time; with auto-gain the gain adapts from the previous frames.
     pub fn render(&mut self, world_from_robot: &Pose3, time_s: f64) -> Result<Frame, RenderError> {
         let world_from_camera = world_from_robot.compose(&self.camera.mount.robot_from_camera());
-        let light = self.lighting.at(time_s);
+        let light = self.lighting.at(time_s + self.lighting_delay_s);
 
         // Sub-frames over the exposure (motion blur): from the pose `exposure_s` before
         // now (interpolated from the previous frame) to now.
