@@ -261,6 +261,27 @@ fn features_slipping_to_a_wrong_place_are_dropped_not_taken_for_the_milestone() 
     );
 }
 
+/// A frame 55 % into segment `SEGMENT` of the slow replay: past its taught time (40 % of
+/// it at 0.4× the speed), short of its taught length.
+fn past_the_taught_time(route: &Route) -> usize {
+    let start = frame_at(taught_z_m(route, SEGMENT - 1));
+    let segment_frames = frame_at(taught_z_m(route, SEGMENT)) - start;
+    start + segment_frames * 55 / 100
+}
+
+/// The replayer at the slow replay's speed with slip rejection off, so that only the
+/// milestone guard stands between a transient and an early milestone.
+fn slow_without_slip_rejection() -> ReplayConfig {
+    ReplayConfig {
+        max_motion_deviation_px: 0.0,
+        control: qualnav::control::ControlConfig {
+            forward_speed_mps: SLOW * SPEED_MPS,
+            ..Default::default()
+        },
+        ..ReplayConfig::default()
+    }
+}
+
 #[test]
 fn knowing_the_taught_speed_the_guard_spans_the_taught_length() {
     // Replaying at 0.4× the teaching speed, the taught time of a segment is 40 % of its
@@ -270,17 +291,8 @@ fn knowing_the_taught_speed_the_guard_spans_the_taught_length() {
     let scene = Scene::default();
     let route = teach(&taught_frames(&scene));
     let (frames, poses) = slow_replay(&scene);
-    let start = frame_at(taught_z_m(&route, SEGMENT - 1));
-    let segment_frames = frame_at(taught_z_m(&route, SEGMENT)) - start;
-    let from = start + segment_frames * 55 / 100;
-    let by_time = ReplayConfig {
-        max_motion_deviation_px: 0.0,
-        control: qualnav::control::ControlConfig {
-            forward_speed_mps: SLOW * SPEED_MPS,
-            ..Default::default()
-        },
-        ..ReplayConfig::default()
-    };
+    let from = past_the_taught_time(&route);
+    let by_time = slow_without_slip_rejection();
     let by_length = ReplayConfig {
         taught_speed_mps: Some(SPEED_MPS),
         ..by_time.clone()
@@ -304,9 +316,7 @@ fn taught_segment_motion_sets_the_guard() {
     let scene = Scene::default();
     let route = teach(&taught_frames(&scene));
     let (frames, poses) = slow_replay(&scene);
-    let start = frame_at(taught_z_m(&route, SEGMENT - 1));
-    let segment_frames = frame_at(taught_z_m(&route, SEGMENT)) - start;
-    let from = start + segment_frames * 55 / 100;
+    let from = past_the_taught_time(&route);
     let motion: Vec<TaughtMotion> = route
         .segments
         .iter()
@@ -316,13 +326,8 @@ fn taught_segment_motion_sets_the_guard() {
         })
         .collect();
     let true_lengths = ReplayConfig {
-        max_motion_deviation_px: 0.0,
-        control: qualnav::control::ControlConfig {
-            forward_speed_mps: SLOW * SPEED_MPS,
-            ..Default::default()
-        },
         taught_segments: motion.clone(),
-        ..ReplayConfig::default()
+        ..slow_without_slip_rejection()
     };
     let mut short = motion;
     short[SEGMENT].length_m *= 0.4;
