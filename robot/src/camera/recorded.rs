@@ -32,6 +32,9 @@ pub enum RecordedError {
         #[source]
         source: std::io::Error,
     },
+    /// The encoded frame could not be written (the message names the path).
+    #[error("cannot save frame: {0}")]
+    Write(#[from] qualnav_files::WriteError),
 }
 
 /// How recorded frames are timed.
@@ -159,8 +162,9 @@ impl Camera for RecordedCamera {
 }
 
 /// Writes frames as numbered PNGs (`frame_000000.png` ...) so that a taught run can be
-/// replayed offline. Each file is written under a temporary name and renamed, so an
-/// interrupted run never leaves a truncated image with a final name.
+/// replayed offline. Each file goes through [`qualnav_files::write_atomic`], so an
+/// interrupted run never leaves a truncated image with a final name, and a frame path
+/// that is something other than a regular file is refused rather than replaced.
 pub struct FrameSaver {
     dir: PathBuf,
     count: u64,
@@ -193,7 +197,6 @@ impl FrameSaver {
     pub fn save(&mut self, frame: &Frame) -> Result<PathBuf, RecordedError> {
         let name = format!("frame_{:06}.png", self.count);
         let path = self.dir.join(&name);
-        let tmp = self.dir.join(format!(".{name}.tmp"));
         let img = image::GrayImage::from_raw(
             frame.image.width() as u32,
             frame.image.height() as u32,
@@ -203,15 +206,13 @@ impl FrameSaver {
             path: path.clone(),
             reason: "pixel buffer does not match its size".into(),
         })?;
-        img.save_with_format(&tmp, image::ImageFormat::Png)
+        let mut png = Vec::new();
+        img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
             .map_err(|e| RecordedError::Save {
-                path: tmp.clone(),
+                path: path.clone(),
                 source: std::io::Error::other(e),
             })?;
-        std::fs::rename(&tmp, &path).map_err(|source| RecordedError::Save {
-            path: path.clone(),
-            source,
-        })?;
+        qualnav_files::write_atomic(&path, &png)?;
         self.count += 1;
         Ok(path)
     }
@@ -250,6 +251,33 @@ mod tests {
             assert_eq!(f.image.pixels(), frame(v).image.pixels());
         }
         assert!(cam.next_frame().unwrap().is_none());
+    }
+
+    #[test]
+    fn saving_over_a_directory_fails_and_leaves_no_temporary_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut saver = FrameSaver::create(dir.path()).unwrap();
+        let taken = dir.path().join("frame_000000.png");
+        std::fs::create_dir(&taken).unwrap();
+        let err = saver.save(&frame(10)).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                RecordedError::Write(qualnav_files::WriteError::NotRegular { .. })
+            ),
+            "{err:?}"
+        );
+        let message = err.to_string();
+        assert!(message.contains("frame_000000.png"), "{message}");
+        assert!(message.contains("a directory"), "{message}");
+        assert_eq!(saver.count(), 0);
+        // The directory is untouched and nothing else was left beside it.
+        assert!(taken.is_dir());
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("frame_000000.png")]);
     }
 
     #[test]
