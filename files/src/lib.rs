@@ -14,9 +14,15 @@
 //! - the temporary file has a recognisable name ([`TEMP_MARKER`]) and is removed on every
 //!   error path; [`remove_stale_temps`] clears those left by a process that was killed.
 
+mod staged_dir;
+mod temps;
+
 use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+
+pub use staged_dir::StagedDir;
+pub use temps::{remove_live_temps, remove_stale_temps};
 
 /// Part of every temporary file's name: `.<target name>.qualnav-tmp.<pid>`.
 pub const TEMP_MARKER: &str = ".qualnav-tmp.";
@@ -28,6 +34,8 @@ pub enum WriteError {
     NotRegular { path: PathBuf, kind: &'static str },
     #[error("{path}: names no file (it ends in `..`, `/` or is empty)")]
     NoFileName { path: PathBuf },
+    #[error("{path}: exists and is not a directory; give a directory path")]
+    NotADirectory { path: PathBuf },
     #[error("{path}: the directory {dir} does not exist")]
     NoDirectory { path: PathBuf, dir: PathBuf },
     #[error("{path}: cannot {action}: {source}")]
@@ -102,25 +110,6 @@ pub fn check_writable_dir(dir: &Path) -> Result<(), WriteError> {
     Ok(())
 }
 
-/// Removes the temporary files in `dir` that a killed qualnav process left behind (those
-/// named with [`TEMP_MARKER`] whose process is no longer running). Returns how many.
-pub fn remove_stale_temps(dir: &Path) -> usize {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
-    };
-    let mut removed = 0;
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        let Some(pid) = name.to_str().and_then(temp_owner) else {
-            continue;
-        };
-        if !process_alive(pid) && std::fs::remove_file(entry.path()).is_ok() {
-            removed += 1;
-        }
-    }
-    removed
-}
-
 /// A temporary file beside its target, for writers that stream (encoders, recorders).
 /// [`Staged::commit`] syncs it and renames it over the target; dropping it uncommitted
 /// removes it.
@@ -163,6 +152,7 @@ impl Staged {
             .truncate(true)
             .open(&tmp)
             .map_err(WriteError::io(given, "create a temporary file beside it"))?;
+        temps::register(&tmp);
         Ok(Staged {
             given: given.to_path_buf(),
             target,
@@ -192,12 +182,9 @@ impl Staged {
         // The target may have been replaced by something else since `begin`.
         resolve(&self.given)?;
         std::fs::rename(&self.tmp, &self.target).map_err(WriteError::io(&given, "rename"))?;
-        // Make the rename itself durable; not every filesystem supports syncing a
-        // directory, and the file is already in place, so a failure here is ignored.
-        if let Ok(dir) = File::open(parent_dir(&self.target)) {
-            let _ = dir.sync_all();
-        }
+        temps::unregister(&self.tmp);
         self.tmp = PathBuf::new();
+        sync_dir(parent_dir(&self.target));
         Ok(())
     }
 }
@@ -206,6 +193,7 @@ impl Drop for Staged {
     fn drop(&mut self) {
         if !self.tmp.as_os_str().is_empty() {
             let _ = std::fs::remove_file(&self.tmp);
+            temps::unregister(&self.tmp);
         }
     }
 }
@@ -244,6 +232,14 @@ fn resolve(path: &Path) -> Result<PathBuf, WriteError> {
     })
 }
 
+/// Makes a rename in `dir` durable. Not every filesystem supports syncing a directory,
+/// and the renamed file is already in place, so a failure here is ignored.
+fn sync_dir(dir: &Path) {
+    if let Ok(dir) = File::open(dir) {
+        let _ = dir.sync_all();
+    }
+}
+
 fn parent_dir(path: &Path) -> &Path {
     path.parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -271,25 +267,6 @@ fn kind_of(file_type: &std::fs::FileType, fallback: &'static str) -> &'static st
         return "a directory";
     }
     fallback
-}
-
-/// The pid in a temporary file's name, if the name is one of ours.
-fn temp_owner(name: &str) -> Option<u32> {
-    let (_, pid) = name.rsplit_once(TEMP_MARKER)?;
-    pid.parse().ok()
-}
-
-fn process_alive(pid: u32) -> bool {
-    if pid == std::process::id() {
-        return true;
-    }
-    if cfg!(target_os = "linux") {
-        Path::new("/proc").join(pid.to_string()).exists()
-    } else {
-        // Without /proc there is no cheap check; keep the file rather than delete a
-        // running writer's work.
-        true
-    }
 }
 
 #[cfg(test)]

@@ -123,3 +123,40 @@ fn stale_temporaries_of_dead_processes_are_removed_live_ones_kept() {
     }
     assert!(live.exists() && other.exists());
 }
+
+#[test]
+fn a_staged_directory_replaces_the_previous_run_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("trial");
+    std::fs::create_dir(&run).unwrap();
+    std::fs::write(run.join("metrics.json"), b"old").unwrap();
+    std::fs::write(run.join("only-in-old.csv"), b"old").unwrap();
+    let staged = StagedDir::begin(&run).unwrap();
+    write_atomic(&staged.path().join("metrics.json"), b"new").unwrap();
+    // Until the commit the previous run is untouched.
+    assert_eq!(std::fs::read(run.join("metrics.json")).unwrap(), b"old");
+    staged.commit().unwrap();
+    assert_eq!(names(&run), ["metrics.json"]);
+    assert_eq!(std::fs::read(run.join("metrics.json")).unwrap(), b"new");
+    assert_eq!(names(dir.path()), ["trial"]);
+}
+
+#[test]
+fn a_dropped_staged_directory_leaves_the_previous_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("trial");
+    std::fs::create_dir(&run).unwrap();
+    std::fs::write(run.join("metrics.json"), b"old").unwrap();
+    {
+        let staged = StagedDir::begin(&run).unwrap();
+        std::fs::write(staged.path().join("decisions.csv"), b"half").unwrap();
+    }
+    assert_eq!(names(&run), ["metrics.json"]);
+    assert_eq!(names(dir.path()), ["trial"]);
+    let file = dir.path().join("file");
+    std::fs::write(&file, b"").unwrap();
+    assert!(matches!(
+        StagedDir::begin(&file),
+        Err(WriteError::NotADirectory { .. })
+    ));
+}

@@ -1,0 +1,101 @@
+//! A run's output directory, all or nothing.
+
+use std::path::{Path, PathBuf};
+
+use crate::{TEMP_MARKER, WriteError, parent_dir, sync_dir, temps};
+
+/// A directory of results built beside its target under a temporary name and moved into
+/// place by [`StagedDir::commit`]. Until then the target keeps the previous complete
+/// result (or stays absent); dropping an uncommitted `StagedDir` removes what was
+/// written. Readers never see one run's files beside another's.
+#[derive(Debug)]
+pub struct StagedDir {
+    target: PathBuf,
+    tmp: PathBuf,
+}
+
+impl StagedDir {
+    /// Creates the temporary directory for `target`, creating `target`'s parents if
+    /// needed and clearing temporaries a killed run left beside it.
+    pub fn begin(target: &Path) -> Result<Self, WriteError> {
+        let name = target
+            .file_name()
+            .ok_or_else(|| WriteError::NoFileName {
+                path: target.to_path_buf(),
+            })?
+            .to_string_lossy()
+            .into_owned();
+        if target.exists() && !target.is_dir() {
+            return Err(WriteError::NotADirectory {
+                path: target.to_path_buf(),
+            });
+        }
+        let parent = parent_dir(target);
+        std::fs::create_dir_all(parent).map_err(WriteError::io(target, "create its parent"))?;
+        temps::remove_stale_temps(parent);
+        let tmp = parent.join(format!(".{name}{TEMP_MARKER}{}", std::process::id()));
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp)
+                .map_err(WriteError::io(target, "clear an old temporary directory"))?;
+        }
+        std::fs::create_dir(&tmp).map_err(WriteError::io(
+            target,
+            "create a temporary directory beside it",
+        ))?;
+        temps::register(&tmp);
+        Ok(StagedDir {
+            target: target.to_path_buf(),
+            tmp,
+        })
+    }
+
+    /// Where to write the results until [`StagedDir::commit`].
+    pub fn path(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// The directory the results will have once committed.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Moves the results into place, replacing the previous ones. The previous
+    /// directory is first renamed aside, so at every moment the target holds one
+    /// complete run or nothing.
+    pub fn commit(mut self) -> Result<(), WriteError> {
+        let parent = parent_dir(&self.target).to_path_buf();
+        let name = self.target.file_name().expect("checked in begin");
+        let old = parent.join(format!(
+            ".{}.old{TEMP_MARKER}{}",
+            name.to_string_lossy(),
+            std::process::id()
+        ));
+        let had_previous = self.target.is_dir();
+        if had_previous {
+            temps::register(&old);
+            std::fs::rename(&self.target, &old).map_err(WriteError::io(
+                &self.target,
+                "move the previous results aside",
+            ))?;
+        }
+        std::fs::rename(&self.tmp, &self.target)
+            .map_err(WriteError::io(&self.target, "move the results into place"))?;
+        temps::unregister(&self.tmp);
+        self.tmp = PathBuf::new();
+        sync_dir(&parent);
+        if had_previous {
+            let _ = std::fs::remove_dir_all(&old);
+            temps::unregister(&old);
+        }
+        Ok(())
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if !self.tmp.as_os_str().is_empty() {
+            let _ = std::fs::remove_dir_all(&self.tmp);
+            temps::unregister(&self.tmp);
+        }
+    }
+}
