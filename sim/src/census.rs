@@ -12,6 +12,7 @@ use crate::camera::{CameraModel, Pose3};
 use crate::physics::RigidPose;
 use crate::render::RenderError;
 use crate::render::geometry;
+use crate::render::math::{cross, dot, sub};
 
 /// The kind of surface a pixel shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -199,22 +200,6 @@ impl Census {
             point_m: (surface != Surface::Sky).then(|| [0, 1, 2].map(|k| origin[k] + t * dir[k])),
         }
     }
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 /// The ray parameter t > 0 where `origin + t·dir` crosses triangle `t` (either side),

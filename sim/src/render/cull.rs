@@ -17,6 +17,7 @@
 use std::ops::Range;
 
 use super::geometry::Vertex;
+use super::math::{add, sub};
 
 /// Vertices per chunk (a whole number of triangles).
 pub const CHUNK_VERTICES: usize = 96;
@@ -73,12 +74,12 @@ pub enum Side {
 pub fn classify(clip_from_world: &[[f64; 4]; 4], lo: [f64; 3], hi: [f64; 3]) -> Side {
     let [rx, ry, rz, rw] = clip_from_world;
     let planes = [
-        add(rw, rx),
-        sub(rw, rx),
-        add(rw, ry),
-        sub(rw, ry),
+        add(*rw, *rx),
+        sub(*rw, *rx),
+        add(*rw, *ry),
+        sub(*rw, *ry),
         *rz,
-        sub(rw, rz),
+        sub(*rw, *rz),
     ];
     let mut inside = true;
     for p in planes {
@@ -98,14 +99,6 @@ pub fn classify(clip_from_world: &[[f64; 4]; 4], lo: [f64; 3], hi: [f64; 3]) -> 
         }
     }
     if inside { Side::Inside } else { Side::Crossing }
-}
-
-fn add(a: &[f64; 4], b: &[f64; 4]) -> [f64; 4] {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]]
-}
-
-fn sub(a: &[f64; 4], b: &[f64; 4]) -> [f64; 4] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3]]
 }
 
 /// The vertex ranges to draw, in order, for the view `clip_from_world`: consecutive

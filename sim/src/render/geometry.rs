@@ -8,6 +8,7 @@ use qualnav_scenes::texture::{self, Texture};
 use qualnav_scenes::{Material, OccluderShape, Pose, Scene, TextureName};
 
 use super::RenderError;
+use super::math::{add, cross, norm, scale, sub, unit_normal};
 use crate::census::Surface;
 
 /// One vertex as the shaders read it.
@@ -90,7 +91,7 @@ impl Painter<'_> {
     /// `v` along `b`, metres; normal `a × b`.
     fn quad(&mut self, o: [f64; 3], a: [f64; 3], b: [f64; 3]) {
         let (la, lb) = (norm(a), norm(b));
-        let n = normalize(cross(a, b));
+        let n = unit_normal(cross(a, b));
         let p = |i: f64, j: f64| add(o, add(scale(a, i), scale(b, j)));
         let c = [
             (p(0.0, 0.0), self.uv(0.0, 0.0, la, lb)),
@@ -125,7 +126,7 @@ impl Painter<'_> {
     }
 
     fn triangle(&mut self, p: [[f64; 3]; 3], uv: [[f32; 2]; 3]) {
-        let n = normalize(cross(sub(p[1], p[0]), sub(p[2], p[0])));
+        let n = unit_normal(cross(sub(p[1], p[0]), sub(p[2], p[0])));
         for k in 0..3 {
             self.vertex(p[k], n, uv[k]);
         }
@@ -192,30 +193,6 @@ impl Painter<'_> {
     }
 }
 
-fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn scale(a: [f64; 3], k: f64) -> [f64; 3] {
-    [a[0] * k, a[1] * k, a[2] * k]
-}
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn norm(a: [f64; 3]) -> f64 {
-    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
-}
-fn normalize(a: [f64; 3]) -> [f64; 3] {
-    let n = norm(a).max(1e-30);
-    scale(a, 1.0 / n)
-}
-
 /// Moves vertices `from..` from an object's local frame into the world.
 fn place(out: &mut [Vertex], pose: &Pose) {
     let (s, c) = pose.yaw_deg.to_radians().sin_cos();
@@ -258,219 +235,209 @@ pub struct SurfaceSpan {
     pub surface: Surface,
 }
 
-/// Builds every surface of `scene`.
-pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
-    let mut layers = Layers::default();
-    let mut statics = Vec::new();
-    let mut objects = 0;
-    let mut spans = Vec::new();
-    let painter = |layers: &mut Layers, m: &Material| {
-        let layer = layers.layer(scene, m)?;
-        Ok::<_, RenderError>((layer, m.tint, m.tile_m))
-    };
+/// The static world as it is built: texture layers, vertices, and per object its span.
+struct Builder<'s> {
+    scene: &'s Scene,
+    layers: Layers,
+    statics: Vec<Vertex>,
+    objects: usize,
+    spans: Vec<SurfaceSpan>,
+}
 
-    for ramp in &scene.ramps {
-        let (layer, tint, tile) = painter(&mut layers, &ramp.material)?;
-        let start = statics.len();
+impl Builder<'_> {
+    /// Adds one static surface of `surface` kind in `material`, drawn by `draw` (given
+    /// the painter and the index of its first vertex); an object with a `pose` is moved
+    /// there from its local frame and counted among the textured objects.
+    fn add(
+        &mut self,
+        material: &Material,
+        pose: Option<&Pose>,
+        surface: Surface,
+        draw: impl FnOnce(&mut Painter, usize) -> Result<(), RenderError>,
+    ) -> Result<(), RenderError> {
+        let layer = self.layers.layer(self.scene, material)?;
+        let start = self.statics.len();
         let mut p = Painter {
-            out: &mut statics,
-            tint,
+            out: &mut self.statics,
+            tint: material.tint,
             layer,
-            tile,
+            tile: material.tile_m,
         };
-        let (l, w, h) = (ramp.length_m, ramp.width_m, ramp.rise_m);
-        let hw = w / 2.0;
-        // Local: x up the slope from the foot edge at x = 0, y across.
-        p.quad([0.0, hw, 0.0], [l, 0.0, h], [0.0, -w, 0.0]); // running surface
-        p.turn_over(start); // (its `a × b` points down into the ramp)
-        p.quad([l, hw, h], [0.0, -w, 0.0], [0.0, 0.0, -h]); // high end (faces +x)
-        let uvs = |p: &Painter, pts: [[f64; 3]; 3]| pts.map(|q| p.uv(q[0], h - q[2], l, h));
-        let right = [[0.0, -hw, 0.0], [l, -hw, 0.0], [l, -hw, h]];
-        let uv_r = uvs(&p, right);
-        p.triangle(right, uv_r);
-        let left = [[0.0, hw, 0.0], [l, hw, h], [l, hw, 0.0]];
-        let uv_l = uvs(&p, left);
-        p.triangle(left, uv_l);
-        place(&mut statics[start..], &ramp.pose);
-        spans.push(SurfaceSpan {
-            vertices: start..statics.len(),
-            surface: Surface::Ground,
+        draw(&mut p, start)?;
+        if let Some(pose) = pose {
+            place(&mut self.statics[start..], pose);
+            self.objects += 1;
+        }
+        self.spans.push(SurfaceSpan {
+            vertices: start..self.statics.len(),
+            surface,
         });
-        objects += 1;
+        Ok(())
     }
-    for hf in &scene.heightfields {
-        let (layer, tint, tile) = painter(&mut layers, &hf.material)?;
-        let start = statics.len();
-        let mut p = Painter {
-            out: &mut statics,
-            tint,
-            layer,
-            tile,
-        };
-        let rows = hf.heights_m.len();
-        let cols = hf.heights_m[0].len();
-        let c = hf.cell_m;
-        let (w, h) = ((cols - 1) as f64 * c, (rows - 1) as f64 * c);
-        let at = |r: usize, k: usize| {
-            [
-                hf.origin_m[0] + k as f64 * c,
-                hf.origin_m[1] + r as f64 * c,
-                hf.heights_m[r][k],
-            ]
-        };
-        // Smooth normals from central differences.
-        let normal = |r: usize, k: usize| {
-            let zx = hf.heights_m[r][(k + 1).min(cols - 1)] - hf.heights_m[r][k.saturating_sub(1)];
-            let zy = hf.heights_m[(r + 1).min(rows - 1)][k] - hf.heights_m[r.saturating_sub(1)][k];
-            normalize([-zx / (2.0 * c), -zy / (2.0 * c), 1.0])
-        };
-        for r in 0..rows - 1 {
-            for k in 0..cols - 1 {
-                for (rr, kk) in [
-                    (r, k),
-                    (r, k + 1),
-                    (r + 1, k + 1),
-                    (r, k),
-                    (r + 1, k + 1),
-                    (r + 1, k),
-                ] {
-                    let q = at(rr, kk);
-                    let uv = p.uv(q[0] - hf.origin_m[0], q[1] - hf.origin_m[1], w, h);
-                    p.vertex(q, normal(rr, kk), uv);
-                }
+}
+
+/// A ramp in its local frame: x up the slope from the foot edge at x = 0, y across.
+fn ramp(p: &mut Painter, start: usize, ramp: &qualnav_scenes::Ramp) {
+    let (l, w, h) = (ramp.length_m, ramp.width_m, ramp.rise_m);
+    let hw = w / 2.0;
+    p.quad([0.0, hw, 0.0], [l, 0.0, h], [0.0, -w, 0.0]); // running surface
+    p.turn_over(start); // (its `a × b` points down into the ramp)
+    p.quad([l, hw, h], [0.0, -w, 0.0], [0.0, 0.0, -h]); // high end (faces +x)
+    let uvs = |p: &Painter, pts: [[f64; 3]; 3]| pts.map(|q| p.uv(q[0], h - q[2], l, h));
+    let right = [[0.0, -hw, 0.0], [l, -hw, 0.0], [l, -hw, h]];
+    let uv_r = uvs(p, right);
+    p.triangle(right, uv_r);
+    let left = [[0.0, hw, 0.0], [l, hw, h], [l, hw, 0.0]];
+    let uv_l = uvs(p, left);
+    p.triangle(left, uv_l);
+}
+
+/// A heightfield in world coordinates, with smooth normals.
+fn heightfield(p: &mut Painter, hf: &qualnav_scenes::Heightfield) {
+    let rows = hf.heights_m.len();
+    let cols = hf.heights_m[0].len();
+    let c = hf.cell_m;
+    let (w, h) = ((cols - 1) as f64 * c, (rows - 1) as f64 * c);
+    let at = |r: usize, k: usize| {
+        [
+            hf.origin_m[0] + k as f64 * c,
+            hf.origin_m[1] + r as f64 * c,
+            hf.heights_m[r][k],
+        ]
+    };
+    // Smooth normals from central differences.
+    let normal = |r: usize, k: usize| {
+        let zx = hf.heights_m[r][(k + 1).min(cols - 1)] - hf.heights_m[r][k.saturating_sub(1)];
+        let zy = hf.heights_m[(r + 1).min(rows - 1)][k] - hf.heights_m[r.saturating_sub(1)][k];
+        unit_normal([-zx / (2.0 * c), -zy / (2.0 * c), 1.0])
+    };
+    for r in 0..rows - 1 {
+        for k in 0..cols - 1 {
+            for (rr, kk) in [
+                (r, k),
+                (r, k + 1),
+                (r + 1, k + 1),
+                (r, k),
+                (r + 1, k + 1),
+                (r + 1, k),
+            ] {
+                let q = at(rr, kk);
+                let uv = p.uv(q[0] - hf.origin_m[0], q[1] - hf.origin_m[1], w, h);
+                p.vertex(q, normal(rr, kk), uv);
             }
         }
-        spans.push(SurfaceSpan {
-            vertices: start..statics.len(),
-            surface: Surface::Ground,
-        });
     }
-    for b in &scene.boxes {
-        let (layer, tint, tile) = painter(&mut layers, &b.material)?;
-        let start = statics.len();
-        Painter {
-            out: &mut statics,
-            tint,
-            layer,
-            tile,
-        }
-        .cuboid(b.size_m);
-        place(&mut statics[start..], &b.pose);
-        spans.push(SurfaceSpan {
-            vertices: start..statics.len(),
-            surface: Surface::of_static(b.material.texture),
+}
+
+/// A Wavefront OBJ mesh in its local frame, two-sided.
+fn mesh(
+    p: &mut Painter,
+    start: usize,
+    scene: &Scene,
+    mesh: &qualnav_scenes::MeshObject,
+) -> Result<(), RenderError> {
+    let path = scene.resolve(&mesh.file);
+    let tri =
+        qualnav_scenes::mesh::load_obj(&path).map_err(|e| RenderError::Mesh(e.to_string()))?;
+    for t in &tri.triangles {
+        let pts = t.map(|i| scale(tri.positions[i as usize], mesh.scale));
+        let uvs = t.map(|i| {
+            let [u, v] = tri.uvs[i as usize];
+            match p.tile {
+                // Tiled materials ignore the file's coordinates: planar map in metres.
+                Some([tu, tv]) => [(pts[0][0] / tu) as f32, (pts[0][1] / tv) as f32],
+                None => [u as f32, 1.0 - v as f32],
+            }
         });
-        objects += 1;
+        p.triangle(pts, uvs);
+    }
+    // Files wind their triangles either way and need not be closed.
+    p.two_sided(start);
+    Ok(())
+}
+
+/// Builds every surface of `scene`.
+pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
+    let mut b = Builder {
+        scene,
+        layers: Layers::default(),
+        statics: Vec::new(),
+        objects: 0,
+        spans: Vec::new(),
+    };
+    for r in &scene.ramps {
+        b.add(&r.material, Some(&r.pose), Surface::Ground, |p, start| {
+            ramp(p, start, r);
+            Ok(())
+        })?;
+    }
+    for hf in &scene.heightfields {
+        b.add(&hf.material, None, Surface::Ground, |p, _| {
+            heightfield(p, hf);
+            Ok(())
+        })?;
+    }
+    for x in &scene.boxes {
+        let surface = Surface::of_static(x.material.texture);
+        b.add(&x.material, Some(&x.pose), surface, |p, _| {
+            p.cuboid(x.size_m);
+            Ok(())
+        })?;
     }
     for cy in &scene.cylinders {
-        let (layer, tint, tile) = painter(&mut layers, &cy.material)?;
-        let start = statics.len();
-        Painter {
-            out: &mut statics,
-            tint,
-            layer,
-            tile,
-        }
-        .cylinder(cy.radius_m, cy.height_m);
-        place(&mut statics[start..], &cy.pose);
-        spans.push(SurfaceSpan {
-            vertices: start..statics.len(),
-            surface: Surface::of_static(cy.material.texture),
-        });
-        objects += 1;
+        let surface = Surface::of_static(cy.material.texture);
+        b.add(&cy.material, Some(&cy.pose), surface, |p, _| {
+            p.cylinder(cy.radius_m, cy.height_m);
+            Ok(())
+        })?;
     }
-    for b in &scene.billboards {
-        let (layer, tint, tile) = painter(&mut layers, &b.material)?;
-        let start = statics.len();
-        let [w, h] = b.size_m;
-        // In the local x–z plane, facing -y; u left to right seen from -y, v downwards.
-        // A sheet: seen from both sides (the back shows the texture mirrored).
-        let mut p = Painter {
-            out: &mut statics,
-            tint,
-            layer,
-            tile,
-        };
-        p.quad([-w / 2.0, 0.0, h], [w, 0.0, 0.0], [0.0, 0.0, -h]);
-        p.two_sided(start);
-        place(&mut statics[start..], &b.pose);
-        spans.push(SurfaceSpan {
-            vertices: start..statics.len(),
-            surface: Surface::of_static(b.material.texture),
-        });
-        objects += 1;
+    for bb in &scene.billboards {
+        let surface = Surface::of_static(bb.material.texture);
+        b.add(&bb.material, Some(&bb.pose), surface, |p, start| {
+            let [w, h] = bb.size_m;
+            // In the local x–z plane, facing -y; u left to right seen from -y, v
+            // downwards. A sheet: seen from both sides (the back shows the texture
+            // mirrored).
+            p.quad([-w / 2.0, 0.0, h], [w, 0.0, 0.0], [0.0, 0.0, -h]);
+            p.two_sided(start);
+            Ok(())
+        })?;
     }
-    for mesh in &scene.meshes {
-        let (layer, tint, tile) = painter(&mut layers, &mesh.material)?;
-        let path = scene.resolve(&mesh.file);
-        let tri =
-            qualnav_scenes::mesh::load_obj(&path).map_err(|e| RenderError::Mesh(e.to_string()))?;
-        let start = statics.len();
-        let mut p = Painter {
-            out: &mut statics,
-            tint,
-            layer,
-            tile,
-        };
-        for t in &tri.triangles {
-            let pts = t.map(|i| scale(tri.positions[i as usize], mesh.scale));
-            let uvs = t.map(|i| {
-                let [u, v] = tri.uvs[i as usize];
-                match tile {
-                    // Tiled materials ignore the file's coordinates: planar map in metres.
-                    Some([tu, tv]) => [(pts[0][0] / tu) as f32, (pts[0][1] / tv) as f32],
-                    None => [u as f32, 1.0 - v as f32],
-                }
-            });
-            p.triangle(pts, uvs);
-        }
-        // Files wind their triangles either way and need not be closed.
-        p.two_sided(start);
-        place(&mut statics[start..], &mesh.pose);
-        spans.push(SurfaceSpan {
-            vertices: start..statics.len(),
-            surface: Surface::of_static(mesh.material.texture),
-        });
-        objects += 1;
+    for m in &scene.meshes {
+        let surface = Surface::of_static(m.material.texture);
+        b.add(&m.material, Some(&m.pose), surface, |p, start| {
+            mesh(p, start, scene, m)
+        })?;
     }
 
     // Flat ground last: it receives shadows but casts none onto anything above it, so
     // the sun's pass draws only the vertices before it.
-    let casters = statics.len();
+    let casters = b.statics.len();
     // Highest planes first: a ground plane laid over a larger one below it (asphalt on
     // grass) then hides the lower one by the early depth test instead of overdrawing.
     let mut planes: Vec<_> = scene.planes.iter().collect();
     planes.sort_by(|a, b| b.z_m.total_cmp(&a.z_m));
     for plane in planes {
-        let (layer, tint, tile) = painter(&mut layers, &plane.material)?;
-        let start = statics.len();
-        let mut p = Painter {
-            out: &mut statics,
-            tint,
-            layer,
-            tile,
-        };
-        let [cx, cy] = plane.center_m;
-        let [sx, sy] = plane.size_m;
-        p.quad(
-            [cx - sx / 2.0, cy - sy / 2.0, plane.z_m],
-            [sx, 0.0, 0.0],
-            [0.0, sy, 0.0],
-        );
-        spans.push(SurfaceSpan {
-            vertices: start..statics.len(),
-            surface: Surface::Ground,
-        });
+        b.add(&plane.material, None, Surface::Ground, |p, _| {
+            let [cx, cy] = plane.center_m;
+            let [sx, sy] = plane.size_m;
+            p.quad(
+                [cx - sx / 2.0, cy - sy / 2.0, plane.z_m],
+                [sx, 0.0, 0.0],
+                [0.0, sy, 0.0],
+            );
+            Ok(())
+        })?;
     }
     let mut occluders = Vec::new();
     for o in &scene.occluders {
-        let (layer, tint, tile) = painter(&mut layers, &o.material)?;
+        let layer = b.layers.layer(scene, &o.material)?;
         let mut out = Vec::new();
         let mut p = Painter {
             out: &mut out,
-            tint,
+            tint: o.material.tint,
             layer,
-            tile,
+            tile: o.material.tile_m,
         };
         match o.shape {
             OccluderShape::Box => p.cuboid(o.size_m),
@@ -478,31 +445,29 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         }
         occluders.push(out);
     }
+    let mut layers = b.layers;
     if layers.textures.is_empty() {
         layers.layer(scene, &Material::default())?;
     }
     Ok(WorldMesh {
-        statics,
+        statics: b.statics,
         casters,
         occluders,
         layers,
-        textured_objects: objects,
-        spans,
+        textured_objects: b.objects,
+        spans: b.spans,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::render::math::dot;
     use std::path::Path;
 
     fn winding_normal(t: &[Vertex]) -> [f64; 3] {
         let p = |i: usize| t[i].position.map(f64::from);
         cross(sub(p(1), p(0)), sub(p(2), p(0)))
-    }
-
-    fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-        a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
     }
 
     /// Back-face culling shows a triangle only from the side it is wound
@@ -593,11 +558,11 @@ mod tests {
         // triangles; ramp: slope and high end (2 each) and 2 sides.
         assert_eq!(tris.len() - sheet.len(), 12 + 20 * 4 + 6);
         assert_eq!(sheet.len(), 4, "billboard: two triangles per side");
-        let front = normalize(sheet[0]);
+        let front = unit_normal(sheet[0]);
         assert!(
             sheet
                 .iter()
-                .filter(|w| dot(normalize(**w), front) < -0.99)
+                .filter(|w| dot(unit_normal(**w), front) < -0.99)
                 .count()
                 == 2
         );

@@ -133,10 +133,8 @@ impl Gpu {
 /// opens), unless the user has set it. Mesa starts one per core, and a frame also runs on
 /// the app's thread (culling, uniforms, the read-back) and, under Vulkan, lavapipe's queue
 /// thread (vertex shading and binning of each pass), while the rasteriser threads wait; a
-/// third rasteriser thread keeps both cores of a 2-core machine busy then. Measured on
-/// the parking-lot webcam frame (`cargo bench -p qualnav-sim --bench render`, 2 cores,
-/// lavapipe, 8 interleaved runs each): sun's map redrawn every frame 4.64 → 4.20 ms,
-/// kept 4.35 → 4.11 ms; 4 threads gained nothing over 2.
+/// third rasteriser thread keeps both cores of a 2-core machine busy then (more gain
+/// nothing; measurements in `docs/render-profile.md`).
 ///
 /// # Safety
 /// It sets the process environment: call it while no other thread runs (first thing in
