@@ -11,9 +11,9 @@
 //! (what made lavapipe slow once) shows up there.
 //!
 //! A third case times the reference frame on the same device: a trivial
-//! full-screen shader into 320×240 and its read-back (quoted there as about 1,360 frames/s
-//! on lavapipe and 750 on GL on this machine). This VM's speed drifts by ±15 % between
-//! runs, so the reference says how fast the machine was when the other two ran.
+//! full-screen shader into 320×240 and its read-back. A shared machine's speed drifts
+//! between runs, so the reference says how fast the machine was when the other two ran
+//! (its figures when the target was set: `docs/render-profile.md`).
 
 use criterion::{Criterion, criterion_group};
 use qualnav_scenes::Scene;
