@@ -10,6 +10,8 @@
 //!
 //! The worlds stand for the places of the paper's trials (Chen & Birchfield, §V).
 
+pub mod bounds;
+pub mod exact;
 pub mod mesh;
 pub mod model;
 pub mod texture;

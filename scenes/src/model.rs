@@ -66,6 +66,7 @@ pub struct Scene {
 #[serde(deny_unknown_fields)]
 pub struct Pose {
     /// Position `[x, y, z]` in metres (centre of the object's bottom face).
+    #[serde(deserialize_with = "crate::exact::array")]
     pub position_m: [f64; 3],
     /// Rotation about +z, degrees counter-clockwise from +x.
     #[serde(default)]
@@ -89,9 +90,11 @@ pub struct Material {
     /// Size of one texture repeat on the surface, metres `[u, v]`. Absent: the texture
     /// spans the whole face once (right for posters and images).
     #[serde(default)]
+    #[serde(deserialize_with = "crate::exact::option_array")]
     pub tile_m: Option<[f64; 2]>,
     /// Linear RGB multiplier.
     #[serde(default = "white")]
+    #[serde(deserialize_with = "crate::exact::array")]
     pub tint: [f32; 3],
 }
 
@@ -116,8 +119,10 @@ impl Default for Material {
 #[serde(deny_unknown_fields)]
 pub struct Plane {
     /// Centre `[x, y]` of the rectangle, metres.
+    #[serde(deserialize_with = "crate::exact::array")]
     pub center_m: [f64; 2],
     /// Extent `[along x, along y]`, metres.
+    #[serde(deserialize_with = "crate::exact::array")]
     pub size_m: [f64; 2],
     /// Height of the surface, metres.
     #[serde(default)]
@@ -155,6 +160,7 @@ impl Ramp {
 #[serde(deny_unknown_fields)]
 pub struct Heightfield {
     /// World `[x, y]` of sample `[0][0]` (the low-x, low-y corner), metres.
+    #[serde(deserialize_with = "crate::exact::array")]
     pub origin_m: [f64; 2],
     /// Grid spacing, metres.
     pub cell_m: f64,
@@ -169,6 +175,7 @@ pub struct Heightfield {
 pub struct BoxObject {
     pub pose: Pose,
     /// Extent `[along local x, along local y, height]`, metres.
+    #[serde(deserialize_with = "crate::exact::array")]
     pub size_m: [f64; 3],
     pub material: Material,
     /// Whether the physics collides with it (default true).
@@ -195,6 +202,7 @@ pub struct Cylinder {
 pub struct Billboard {
     pub pose: Pose,
     /// `[width, height]`, metres.
+    #[serde(deserialize_with = "crate::exact::array")]
     pub size_m: [f64; 2],
     pub material: Material,
 }
@@ -237,6 +245,7 @@ pub enum OccluderShape {
 #[serde(deny_unknown_fields)]
 pub struct Waypoint {
     /// Ground position `[x, y]`, metres.
+    #[serde(deserialize_with = "crate::exact::array")]
     pub at_m: [f64; 2],
     /// Speed on the leg that leaves this waypoint, metres per second (0 = wait).
     #[serde(default)]
@@ -255,6 +264,7 @@ pub struct Occluder {
     pub name: String,
     pub shape: OccluderShape,
     /// See [`OccluderShape`], metres.
+    #[serde(deserialize_with = "crate::exact::array")]
     pub size_m: [f64; 3],
     pub material: Material,
     /// Height of the bottom face, metres.
@@ -277,9 +287,11 @@ pub struct Occluder {
 pub struct Sky {
     /// Colour straight up.
     #[serde(default = "zenith")]
+    #[serde(deserialize_with = "crate::exact::array")]
     pub zenith_rgb: [f32; 3],
     /// Colour at the horizon.
     #[serde(default = "horizon")]
+    #[serde(deserialize_with = "crate::exact::array")]
     pub horizon_rgb: [f32; 3],
 }
 
@@ -360,6 +372,7 @@ pub struct Clouds {
     pub scale_m: f64,
     /// Drift velocity `[x, y]`, metres per second.
     #[serde(default)]
+    #[serde(deserialize_with = "crate::exact::array")]
     pub velocity_mps: [f64; 2],
     /// How much of the sun a cloud blocks, 0..=1.
     #[serde(default = "cloud_dark")]
