@@ -17,9 +17,10 @@ use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use qualnav::control::Vote;
-use qualnav::drive::{Frame, ReplayEnd, replay_loop, teach_loop};
+use qualnav::drive::Frame;
 use qualnav::replay::{Decision, ReplayState, Replayer, TaughtMotion};
 use qualnav::route::Route;
+use qualnav::run::{ReplayEnd, replay_loop, teach_loop};
 use qualnav::teach::{TeachStep, Teacher};
 use qualnav_scenes::Scene;
 use qualnav_sim::base::{BaseConfig, OdometryConfig};

@@ -11,4 +11,5 @@ pub mod image;
 pub mod klt;
 pub mod replay;
 pub mod route;
+pub mod run;
 pub mod teach;

@@ -15,9 +15,9 @@ use std::ops::ControlFlow;
 use std::sync::OnceLock;
 
 use qualnav::control::ControlConfig;
-use qualnav::drive::{ReplayEnd, replay_loop};
 use qualnav::replay::{ReplayConfig, Replayer};
 use qualnav::route::Route;
+use qualnav::run::{ReplayEnd, replay_loop};
 use support::*;
 
 /// The test corridor seen through a 25° lens (the simulated machine-vision camera's

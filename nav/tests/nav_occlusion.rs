@@ -9,11 +9,10 @@ use std::ops::ControlFlow;
 use std::sync::OnceLock;
 
 use qualnav::control::{Command, ControlConfig};
-use qualnav::drive::{
-    Base, BodyError, Camera, DriveError, Frame, ReplayEnd, Velocity, replay_loop, teach_loop,
-};
+use qualnav::drive::{Base, BodyError, Camera, Frame, Velocity};
 use qualnav::replay::{Decision, ReplayConfig, ReplayState, Replayer};
 use qualnav::route::Route;
+use qualnav::run::{DriveError, ReplayEnd, replay_loop, teach_loop};
 use qualnav::teach::{TeachConfig, Teacher};
 use support::*;
 

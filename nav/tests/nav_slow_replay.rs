@@ -13,9 +13,9 @@ use std::ops::ControlFlow;
 use std::sync::OnceLock;
 
 use qualnav::control::ControlConfig;
-use qualnav::drive::{ReplayEnd, replay_loop};
 use qualnav::replay::{MilestoneEvent, ReplayConfig, Replayer};
 use qualnav::route::Route;
+use qualnav::run::{ReplayEnd, replay_loop};
 use support::*;
 
 fn route() -> &'static Route {

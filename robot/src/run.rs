@@ -8,11 +8,10 @@
 use std::ops::ControlFlow;
 
 use log::{info, warn};
-use qualnav::drive::{
-    BodyError, Camera, DriveError, Frame, ReplayEnd, ReplayOutcome, replay_loop, teach_loop,
-};
+use qualnav::drive::{BodyError, Camera, Frame};
 use qualnav::replay::{Decision, Replayer};
 use qualnav::route::Route;
+use qualnav::run::{DriveError, ReplayEnd, ReplayOutcome, replay_loop, teach_loop};
 use qualnav::teach::{TeachStep, Teacher};
 use thiserror::Error;
 

@@ -4,7 +4,7 @@
 //!
 //! The stopping itself lives where the robot is owned: [`crate::p3at::P3at`] stops,
 //! disables the motors and closes on `close()` and in `Drop`, which also runs while a
-//! panic unwinds; `nav::drive::replay_loop` commands a stop whenever the run ends
+//! panic unwinds; `nav::run::replay_loop` commands a stop whenever the run ends
 //! (finished, navigator lost, stream ended, aborted, error). Should the whole process
 //! die without unwinding, the robot's own watchdog stops it within about 2 s because
 //! the driver's thread no longer feeds it.

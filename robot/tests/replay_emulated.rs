@@ -11,10 +11,11 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use common::{PATIENCE, assert_left_safe, forward_frames, patient_driver, tcp_rig, write_frames};
-use qualnav::drive::{Camera, DriveError, Frame, ReplayEnd, Velocity};
+use qualnav::drive::{Camera, Frame, Velocity};
 use qualnav::image::GrayImage;
 use qualnav::replay::{ReplayConfig, Replayer};
 use qualnav::route::Route;
+use qualnav::run::{DriveError, ReplayEnd};
 use qualnav::teach::{TeachConfig, Teacher};
 use qualnav_robot::WallClock;
 use qualnav_robot::camera::{FrameSaver, Pacing, RecordedCamera};

@@ -9,8 +9,9 @@ use std::ops::ControlFlow;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
-use qualnav::drive::{Clock, ReplayEnd, replay_loop, teach_loop};
+use qualnav::drive::Clock;
 use qualnav::replay::{ReplayConfig, Replayer};
+use qualnav::run::{ReplayEnd, replay_loop, teach_loop};
 use qualnav::teach::{TeachConfig, Teacher};
 use qualnav_scenes::Scene;
 use qualnav_sim::base::{BaseConfig, OdometryConfig};
