@@ -12,7 +12,9 @@ pub type BodyError = Box<dyn std::error::Error + Send + Sync + 'static>;
 /// One camera frame with the time it was exposed, in seconds on the body's [`Clock`].
 #[derive(Clone, Debug)]
 pub struct Frame {
+    /// Exposure time, seconds on the body's clock.
     pub time_s: f64,
+    /// The gray image.
     pub image: GrayImage,
 }
 
@@ -27,6 +29,7 @@ pub struct Velocity {
 }
 
 impl Velocity {
+    /// Standing still.
     pub const STOP: Velocity = Velocity {
         forward_mps: 0.0,
         turn_rate_dps: 0.0,
@@ -54,5 +57,92 @@ pub trait Base {
 /// The body's time, in seconds. The simulator's clock is simulated time; wall-clock time
 /// never enters a simulation.
 pub trait Clock {
+    /// The current time, seconds.
     fn now_s(&self) -> f64;
 }
+
+/// Why a frame cannot follow the frames before it (see [`check_frame`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum FrameError {
+    /// The frame's size differs from the size of the run.
+    Size {
+        frame: u64,
+        width: usize,
+        height: usize,
+        got_width: usize,
+        got_height: usize,
+    },
+    /// The frame's time is not finite or not after the previous frame's.
+    TimeNotIncreasing {
+        frame: u64,
+        time_s: f64,
+        previous_s: f64,
+    },
+}
+
+/// The checks every incoming frame passes, in this order, before the teacher or the
+/// replayer uses it: it has the run's size `(width, height)`, and a finite time after
+/// `previous_s` (the previous frame's; −∞ before the first). `frame_index` is its index in
+/// the run, for the error.
+pub(crate) fn check_frame(
+    frame_index: u64,
+    frame: &Frame,
+    (width, height): (usize, usize),
+    previous_s: f64,
+) -> Result<(), FrameError> {
+    let (w, h) = (frame.image.width(), frame.image.height());
+    if (w, h) != (width, height) {
+        return Err(FrameError::Size {
+            frame: frame_index,
+            width,
+            height,
+            got_width: w,
+            got_height: h,
+        });
+    }
+    if !frame.time_s.is_finite() || frame.time_s <= previous_s {
+        return Err(FrameError::TimeNotIncreasing {
+            frame: frame_index,
+            time_s: frame.time_s,
+            previous_s,
+        });
+    }
+    Ok(())
+}
+
+/// `impl From<FrameError>` for an error enum with `FrameSize` and `TimeNotIncreasing`
+/// variants of [`FrameError`]'s fields, so that the teacher and the replayer report the
+/// frame checks each in its own words.
+macro_rules! frame_error_into {
+    ($error:ty) => {
+        impl From<$crate::drive::FrameError> for $error {
+            fn from(e: $crate::drive::FrameError) -> Self {
+                match e {
+                    $crate::drive::FrameError::Size {
+                        frame,
+                        width,
+                        height,
+                        got_width,
+                        got_height,
+                    } => Self::FrameSize {
+                        frame,
+                        width,
+                        height,
+                        got_width,
+                        got_height,
+                    },
+                    $crate::drive::FrameError::TimeNotIncreasing {
+                        frame,
+                        time_s,
+                        previous_s,
+                    } => Self::TimeNotIncreasing {
+                        frame,
+                        time_s,
+                        previous_s,
+                    },
+                }
+            }
+        }
+    };
+}
+pub(crate) use frame_error_into;

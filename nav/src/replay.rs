@@ -73,7 +73,7 @@ use thiserror::Error;
 use crate::control::{
     self, Command, ControlConfig, Turn, Vote, VoteCount, normalized, violation_px,
 };
-use crate::drive::{Frame, Velocity};
+use crate::drive::{Frame, Velocity, check_frame, frame_error_into};
 use crate::image::{FloatImage, GrayImage, Pyramid};
 use crate::klt::{KltConfig, LostReason, Point, Track, TrackStatus, track_features};
 use crate::route::{Route, RouteError};
@@ -283,6 +283,8 @@ pub enum ReplayError {
         previous_s: f64,
     },
 }
+
+frame_error_into!(ReplayError);
 
 /// The replayer's state after a step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -584,24 +586,9 @@ impl Replayer {
 
     /// Feeds the next frame; returns what to do.
     pub fn step(&mut self, frame: &Frame) -> Result<Decision, ReplayError> {
-        let (w, h) = (frame.image.width(), frame.image.height());
         let s = &self.route.settings;
-        if (w, h) != (s.image_width as usize, s.image_height as usize) {
-            return Err(ReplayError::FrameSize {
-                frame: self.frames,
-                width: s.image_width as usize,
-                height: s.image_height as usize,
-                got_width: w,
-                got_height: h,
-            });
-        }
-        if !frame.time_s.is_finite() || frame.time_s <= self.last_time_s {
-            return Err(ReplayError::TimeNotIncreasing {
-                frame: self.frames,
-                time_s: frame.time_s,
-                previous_s: self.last_time_s,
-            });
-        }
+        let size = (s.image_width as usize, s.image_height as usize);
+        check_frame(self.frames, frame, size, self.last_time_s)?;
         let frame_index = self.frames;
         let dt_s = frame.time_s - self.last_time_s;
         self.frames += 1;

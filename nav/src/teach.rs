@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::drive::Frame;
+use crate::drive::{Frame, check_frame, frame_error_into};
 use crate::image::Pyramid;
 use crate::klt::{KltConfig, Point, select_features, track_features};
 use crate::route::{Route, RouteSettings, Segment, StoredFeature};
@@ -48,37 +48,58 @@ impl Default for TeachConfig {
 /// Why teaching could not go on.
 #[derive(Debug, Error, PartialEq)]
 pub enum TeachError {
+    /// A [`TeachConfig`] field is out of range (the message names it).
     #[error("invalid teaching configuration: {0}")]
     Config(String),
+    /// A frame's size differs from the run's first frame's.
     #[error("frame {frame} is {got_width}×{got_height}, the run started at {width}×{height}")]
     FrameSize {
+        /// Index of the frame in the run.
         frame: u64,
+        /// The run's image width, pixels.
         width: usize,
+        /// The run's image height, pixels.
         height: usize,
+        /// The frame's width, pixels.
         got_width: usize,
+        /// The frame's height, pixels.
         got_height: usize,
     },
+    /// A frame's time is not finite or not after the previous frame's.
     #[error("frame {frame} has time {time_s} s, not after the previous frame's {previous_s} s")]
     TimeNotIncreasing {
+        /// Index of the frame in the run.
         frame: u64,
+        /// The frame's time, seconds.
         time_s: f64,
+        /// The previous frame's time, seconds (−∞ before the first).
         previous_s: f64,
     },
+    /// The first frame cannot hold a patch with a border around it.
     #[error("image of {width}×{height} is too small for {patch}×{patch} patches")]
     ImageTooSmall {
+        /// The frame's width, pixels.
         width: usize,
+        /// The frame's height, pixels.
         height: usize,
+        /// The patch side, pixels.
         patch: usize,
     },
+    /// The run ended before a segment could be closed.
     #[error(
         "the run is too short to make a segment: {frames} frame(s) over {duration_s} s, a segment needs {needed_s} s"
     )]
     TooShort {
+        /// Frames seen.
         frames: u64,
+        /// Time from the first to the last frame, seconds.
         duration_s: f64,
+        /// The shortest segment that is kept, seconds.
         needed_s: f64,
     },
 }
+
+frame_error_into!(TeachError);
 
 /// What one teaching step did.
 #[derive(Clone, Debug, PartialEq)]
@@ -127,6 +148,7 @@ pub struct Teacher {
 }
 
 impl Teacher {
+    /// A teacher for a new run; fails if `config` is out of range.
     pub fn new(config: TeachConfig) -> Result<Self, TeachError> {
         if !(config.segment_duration_s.is_finite() && config.segment_duration_s > 0.0) {
             return Err(TeachError::Config(format!(
@@ -155,6 +177,7 @@ impl Teacher {
         })
     }
 
+    /// The configuration it was made with.
     pub fn config(&self) -> &TeachConfig {
         &self.config
     }
@@ -166,10 +189,11 @@ impl Teacher {
 
     /// Feeds the next frame of the taught run.
     pub fn step(&mut self, frame: &Frame) -> Result<TeachStep, TeachError> {
-        let (w, h) = (frame.image.width(), frame.image.height());
         let frame_index = self.frames;
-        match self.size {
+        let size = match self.size {
+            Some(size) => size,
             None => {
+                let (w, h) = (frame.image.width(), frame.image.height());
                 if w < self.config.patch_size + 2 || h < self.config.patch_size + 2 {
                     return Err(TeachError::ImageTooSmall {
                         width: w,
@@ -179,26 +203,10 @@ impl Teacher {
                 }
                 self.size = Some((w, h));
                 self.start_time_s = frame.time_s;
+                (w, h)
             }
-            Some((width, height)) => {
-                if (w, h) != (width, height) {
-                    return Err(TeachError::FrameSize {
-                        frame: frame_index,
-                        width,
-                        height,
-                        got_width: w,
-                        got_height: h,
-                    });
-                }
-            }
-        }
-        if !frame.time_s.is_finite() || frame.time_s <= self.last_time_s {
-            return Err(TeachError::TimeNotIncreasing {
-                frame: frame_index,
-                time_s: frame.time_s,
-                previous_s: self.last_time_s,
-            });
-        }
+        };
+        check_frame(frame_index, frame, size, self.last_time_s)?;
         let pyramid = Pyramid::new(&frame.image, self.config.klt.pyramid_levels);
 
         let mut closed = None;
