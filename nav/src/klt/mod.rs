@@ -18,11 +18,14 @@ use serde::{Deserialize, Serialize};
 /// A position in an image: pixels, origin top-left, x right, y down.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Point {
+    /// Column, pixels, right.
     pub x: f32,
+    /// Row, pixels, down.
     pub y: f32,
 }
 
 impl Point {
+    /// The point (x, y).
     pub fn new(x: f32, y: f32) -> Self {
         Self { x, y }
     }
@@ -55,9 +58,10 @@ pub struct KltConfig {
     /// Side of the square window W, pixels (odd; even values are rounded up; 3 to 127).
     /// Default 7 (KLT's 7×7).
     pub window: usize,
-    /// Pyramid levels used by the tracker (1 = no pyramid). Default 4: with a 7×7 window
-    /// and gain/bias on, 4 levels track ±15 px shifts (99.7 % within 0.5 px in
-    /// `nav/tests/klt_accuracy.rs`) where 3 levels keep only about 88 %.
+    /// Pyramid levels used by the tracker (1 = no pyramid). Default 4: each level
+    /// doubles the shift a 7×7 window can pull in, and with gain/bias on 4 levels are
+    /// what it takes to track ±15 px shifts to within 0.5 px
+    /// (`nav/tests/klt_accuracy.rs`); with 3 a share of them is lost.
     pub pyramid_levels: usize,
     /// Selection threshold on the smaller eigenvalue of Z / (W·W), i.e. the mean of g gᵀ
     /// over the window, in (intensity levels per pixel)². Default 10; the navigator's
@@ -93,11 +97,10 @@ pub struct KltConfig {
     /// about 0.8·σ·√(2(1 − ρ)) for windows correlated at ρ: 1.13 σ for an unrelated place,
     /// 0.36 σ for ρ = 0.9. The plane is left out because a smooth brightness ramp
     /// resamples without error at the right place and correlates highly with any similar
-    /// ramp elsewhere: its σ says nothing about a match. Default 0.4: on the real
-    /// photographs of `nav/tests/klt_photos.rs` it reports lost for their residue 11 of
-    /// 1300 tracks that end within 0.5 px of the truth (the absolute limit of 8 alone:
-    /// 215) and keeps no more tracks into an unrelated photograph than the absolute limit
-    /// (9 of 260). 0 turns it off.
+    /// ramp elsewhere: its σ says nothing about a match. Default 0.4, between the 0.36 σ
+    /// of a good match and the 1.13 σ of an unrelated place: it keeps the strongly
+    /// textured true matches that the absolute limit alone rejects, and no more wrong
+    /// ones (`nav/tests/klt_photos.rs` pins both on real photographs). 0 turns it off.
     pub max_relative_residue: f32,
     /// A feature is lost when det(Z / (W·W)) falls below this, (intensity/pixel)⁴: the
     /// window has too little texture to solve Z d = e. Default 0.01.
@@ -110,11 +113,11 @@ pub struct KltConfig {
 impl KltConfig {
     /// The tracker as the navigator runs it on camera frames (the default of
     /// `TeachConfig::klt` and `ReplayConfig::klt`). Sensor noise of a webcam (σ ≈ 5–6
-    /// gray levels, measured on the simulator's webcam preset) makes the subpixel
-    /// iteration jitter by more than the 0.01 px that clean images converge to — most
-    /// features were lost as not converged — so it stops at 0.1 px, as Birchfield's KLT
-    /// does. The same noise lifts the residue of true matches (median 3.6, up to 10.5
-    /// gray levels measured on a noise-only pair), so the absolute residue limit is 12;
+    /// gray levels) makes the subpixel iteration jitter by more than the 0.01 px that
+    /// clean images converge to — most features would be lost as not converged — so it
+    /// stops at 0.1 px, as Birchfield's KLT does. The same noise lifts the residue of
+    /// true matches to up to about 10 gray levels on a pair of frames that differ only by
+    /// noise, so the absolute residue limit is 12;
     /// the contrast-scaled limit ([`KltConfig::max_relative_residue`]) stays at its
     /// default.
     ///
@@ -173,6 +176,7 @@ impl KltConfig {
 /// A selected feature.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Selected {
+    /// Where it is, pixels.
     pub point: Point,
     /// The smaller eigenvalue of Z / (W·W) at the point: the feature's quality.
     pub min_eigenvalue: f32,
@@ -211,11 +215,14 @@ impl LostReason {
 /// Outcome of tracking one feature.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum TrackStatus {
+    /// Found in the second image.
     Tracked,
+    /// Not found, and why.
     Lost(LostReason),
 }
 
 impl TrackStatus {
+    /// Whether the feature was found.
     pub fn is_tracked(self) -> bool {
         self == TrackStatus::Tracked
     }
@@ -226,6 +233,7 @@ impl TrackStatus {
 pub struct Track {
     /// Position in `to` (for a lost feature: the last estimate, or the initial guess).
     pub point: Point,
+    /// Found or lost.
     pub status: TrackStatus,
     /// Final gain α of the window (I ≈ αJ + β); 1 with [`Illumination::Constant`].
     pub alpha: f32,
