@@ -15,7 +15,9 @@ use crate::drive::Velocity;
 /// One feature's vote (§II-D).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Vote {
+    /// Turn left: the feature violates a constraint to the left.
     Left,
+    /// Turn right: the feature violates a constraint to the right.
     Right,
     /// The feature satisfies both constraints, or lies in the dead zone: no evidence.
     None,
@@ -24,8 +26,11 @@ pub enum Vote {
 /// The decision of the vote (§II-D, the N_R vs N_L rule).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Turn {
+    /// More features vote left (N_L > N_R).
     Left,
+    /// More features vote right (N_R > N_L).
     Right,
+    /// A tie, or no votes.
     Straight,
 }
 

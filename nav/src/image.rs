@@ -5,15 +5,26 @@ use thiserror::Error;
 /// Errors building an image from raw data.
 #[derive(Debug, Error, PartialEq, Eq)]
 pub enum ImageError {
+    /// The pixel buffer does not hold width × height pixels.
     #[error("image of {width}×{height} needs {expected} pixels, got {actual}")]
     WrongLength {
+        /// Width, pixels.
         width: usize,
+        /// Height, pixels.
         height: usize,
+        /// width × height.
         expected: usize,
+        /// Pixels given.
         actual: usize,
     },
+    /// A side is zero.
     #[error("image must be at least 1×1, got {width}×{height}")]
-    Empty { width: usize, height: usize },
+    Empty {
+        /// Width, pixels.
+        width: usize,
+        /// Height, pixels.
+        height: usize,
+    },
 }
 
 /// An 8-bit grayscale image, row-major, origin top-left, x right, y down.
@@ -62,10 +73,12 @@ impl GrayImage {
         }
     }
 
+    /// Width, pixels.
     pub fn width(&self) -> usize {
         self.width
     }
 
+    /// Height, pixels.
     pub fn height(&self) -> usize {
         self.height
     }
@@ -126,10 +139,12 @@ impl FloatImage {
         }
     }
 
+    /// Width, pixels.
     pub fn width(&self) -> usize {
         self.width
     }
 
+    /// Height, pixels.
     pub fn height(&self) -> usize {
         self.height
     }

@@ -35,26 +35,56 @@ pub const HEADER_LEN: usize = 24;
 /// Why a byte string is not a usable route.
 #[derive(Debug, Error, PartialEq, Eq)]
 pub enum RouteError {
+    /// The bytes do not start with [`MAGIC`].
     #[error("not a qualnav route file (expected magic bytes {expected:?} at the start)")]
-    NotARoute { expected: String },
+    NotARoute {
+        /// The magic bytes, escaped.
+        expected: String,
+    },
+    /// Written by a newer qualnav.
     #[error(
         "route file format version {found} is newer than this qualnav supports (up to {supported}); upgrade qualnav"
     )]
-    UnsupportedVersion { found: u16, supported: u16 },
+    UnsupportedVersion {
+        /// The file's format version.
+        found: u16,
+        /// [`FORMAT_VERSION`].
+        supported: u16,
+    },
+    /// Format version 0, which no qualnav writes.
     #[error("route file format version 0 is not a valid version")]
     InvalidVersion,
+    /// Fewer bytes than the header or its payload length says.
     #[error("route file is truncated: {needed} bytes expected, {actual} present")]
-    Truncated { needed: u64, actual: u64 },
+    Truncated {
+        /// Bytes the header promises.
+        needed: u64,
+        /// Bytes present.
+        actual: u64,
+    },
+    /// Bytes after the payload.
     #[error("route file has {extra} unexpected bytes after the payload")]
-    TrailingBytes { extra: u64 },
+    TrailingBytes {
+        /// How many.
+        extra: u64,
+    },
+    /// The payload does not match its checksum.
     #[error(
         "route file is corrupted: payload checksum {computed:#010x} does not match the stored {stored:#010x}"
     )]
-    ChecksumMismatch { stored: u32, computed: u32 },
+    ChecksumMismatch {
+        /// The checksum in the header.
+        stored: u32,
+        /// The checksum of the payload read.
+        computed: u32,
+    },
+    /// The payload is not a route.
     #[error("route payload could not be decoded: {0}")]
     Decode(String),
+    /// The route fails [`Route::validate`] (the message says why).
     #[error("route is inconsistent: {0}")]
     Invalid(String),
+    /// The route could not be serialized.
     #[error("route could not be encoded: {0}")]
     Encode(String),
 }
@@ -104,7 +134,9 @@ pub struct Segment {
 /// A taught route: what replay needs, and nothing more.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Route {
+    /// How the route was taught.
     pub settings: RouteSettings,
+    /// The segments in order; each one's milestone image is the next one's first.
     pub segments: Vec<Segment>,
 }
 
