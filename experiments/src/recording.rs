@@ -1,4 +1,4 @@
-//! The Rerun sink (DESIGN.md "Outputs"): a [`TrialObserver`] that records a trial to a
+//! The Rerun sink (ARCHITECTURE.md, "Outputs"): a [`TrialObserver`] that records a trial to a
 //! Rerun `.rrd` file, or streams it to a spawned viewer, so a run of the paper's
 //! teach-and-replay (§IV) can be scrubbed frame by frame: where the robot was, what the
 //! camera saw, which features voted which way (§II-D, Fig. 7) and why the milestone was

@@ -1,4 +1,4 @@
-//! What a batch leaves in `results/` (DESIGN.md "Outputs"): per trial `metrics.json`,
+//! What a batch leaves in `results/` (ARCHITECTURE.md, "Outputs"): per trial `metrics.json`,
 //! `trajectory.csv` (taught and replayed ground truth with the error against distance),
 //! `decisions.csv` (the navigator per replay frame), `trajectory.png` (top view, teach
 //! vs replay, Figs. 6/9), `error.png` (error vs distance), `mse.png` (MSE of the

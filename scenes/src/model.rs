@@ -1,6 +1,6 @@
 //! The scene data model: what a world file (`scenes/*.toml`) says, as serde types.
 //!
-//! Conventions (DESIGN.md "Conventions"): world units are metres; the world frame has
+//! Conventions (ARCHITECTURE.md, "Conventions"): world units are metres; the world frame has
 //! z up and the ground in the (x, y) plane; yaw is about +z, counter-clockwise seen from
 //! above, 0° along +x. Colours are linear RGB in 0..=1 (tints may exceed 1 to brighten).
 //! An object's `position_m` is the centre of its *bottom* face, so `z = 0` stands it on

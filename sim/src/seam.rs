@@ -1,6 +1,6 @@
 //! The simulator behind the navigation seam (`qualnav::drive`): a [`SimCamera`], a
 //! [`SimBase`] and a [`SimClock`] that share one [`Simulation`], so the navigator cannot
-//! tell the simulator from the robot (DESIGN.md "drive").
+//! tell the simulator from the robot (ARCHITECTURE.md, "The seam").
 //!
 //! The simulation advances only when the camera is asked for its next frame: physics
 //! runs at its fixed step (240 Hz) up to the next exposure time (camera rate 15–30 Hz),

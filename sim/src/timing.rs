@@ -1,7 +1,7 @@
 //! Wall-time meters for a simulated run's report (how long rendering and the camera
 //! took): wrappers that add the time spent inside a frame source or a camera to a shared
-//! total. Measurement only: wall time never enters the simulation (DESIGN.md,
-//! determinism).
+//! total. Measurement only: wall time never enters the simulation (ARCHITECTURE.md,
+//! "Determinism").
 
 use std::cell::Cell;
 use std::rc::Rc;

@@ -2,7 +2,7 @@
 //! objects, the moving occluders and the Pioneer 3-AT, stepped at a fixed rate
 //! (240 Hz by default) that is independent of the camera's. Time is the step count
 //! times the step; wall-clock time never enters, so the same scene, start and commands
-//! give bit-identical trajectories on the same machine (DESIGN.md "Determinism").
+//! give bit-identical trajectories on the same machine (ARCHITECTURE.md, "Determinism").
 //!
 //! Solver and contact choices (see [`PhysicsConfig`]): Coulomb friction per contact
 //! point (not Rapier's faster "simplified" model, whose twist constraint adds a

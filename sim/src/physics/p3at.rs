@@ -1,6 +1,6 @@
 //! The Pioneer 3-AT as Rapier bodies: a chassis box and four wheels on revolute joints,
 //! each joint driven by a velocity motor with a torque limit. Left and right pairs get
-//! their own speeds; the robot turns by skidding (DESIGN.md "The simulator"; the paper's
+//! their own speeds; the robot turns by skidding (ARCHITECTURE.md, "The simulator"; the paper's
 //! robot, Chen & Birchfield §V).
 //!
 //! Figures and where they come from:

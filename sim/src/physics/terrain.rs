@@ -1,7 +1,7 @@
 //! Ground and static objects of a scene as fixed Rapier colliders: planes, ramps and
 //! slopes, heightfields, boxes, cylinders and meshes — built from the same
 //! `qualnav_scenes::Scene` the renderer draws, so what is seen is what is there
-//! (DESIGN.md "Worlds"). Ground friction comes from the surface material.
+//! (ARCHITECTURE.md, "Worlds"). Ground friction comes from the surface material.
 
 use qualnav_scenes::{Scene, TextureName, mesh};
 use rapier3d::prelude::*;

@@ -1,4 +1,4 @@
-//! The off-screen renderer: the simulated robot's eyes (DESIGN.md "The simulator").
+//! The off-screen renderer: the simulated robot's eyes (ARCHITECTURE.md, "The simulator").
 //!
 //! Per frame: a depth-only pass from the sun into a shadow map, drawn only in the window
 //! that holds what the camera sees within 30 m (into a texture of about the window's
