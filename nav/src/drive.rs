@@ -12,7 +12,9 @@ pub type BodyError = Box<dyn std::error::Error + Send + Sync + 'static>;
 /// One camera frame with the time it was exposed, in seconds on the body's [`Clock`].
 #[derive(Clone, Debug)]
 pub struct Frame {
+    /// Exposure time, seconds on the body's clock.
     pub time_s: f64,
+    /// The gray image.
     pub image: GrayImage,
 }
 
@@ -27,6 +29,7 @@ pub struct Velocity {
 }
 
 impl Velocity {
+    /// Standing still.
     pub const STOP: Velocity = Velocity {
         forward_mps: 0.0,
         turn_rate_dps: 0.0,
@@ -54,118 +57,92 @@ pub trait Base {
 /// The body's time, in seconds. The simulator's clock is simulated time; wall-clock time
 /// never enters a simulation.
 pub trait Clock {
+    /// The current time, seconds.
     fn now_s(&self) -> f64;
 }
 
-// --- The loops: the one place where a body and the navigator meet. ---
-
-use std::ops::ControlFlow;
-
-use thiserror::Error;
-
-use crate::replay::{Decision, ReplayError, ReplayState, Replayer};
-use crate::route::Route;
-use crate::teach::{TeachError, TeachStep, Teacher};
-
-/// Why a teach or replay loop ended early.
-#[derive(Debug, Error)]
-pub enum DriveError {
-    #[error("camera failed: {0}")]
-    Camera(#[source] BodyError),
-    #[error("base failed: {0}")]
-    Base(#[source] BodyError),
-    #[error(transparent)]
-    Teach(#[from] TeachError),
-    #[error(transparent)]
-    Replay(#[from] ReplayError),
+/// Why a frame cannot follow the frames before it (see [`check_frame`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum FrameError {
+    /// The frame's size differs from the size of the run.
+    Size {
+        frame: u64,
+        width: usize,
+        height: usize,
+        got_width: usize,
+        got_height: usize,
+    },
+    /// The frame's time is not finite or not after the previous frame's.
+    TimeNotIncreasing {
+        frame: u64,
+        time_s: f64,
+        previous_s: f64,
+    },
 }
 
-/// How a replay run ended (errors aside).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ReplayEnd {
-    /// The last milestone was reached.
-    Finished,
-    /// The replayer gave up (occluded or featureless for too long); the base is stopped.
-    Lost,
-    /// The camera ran out of frames before the route was finished.
-    StreamEnded,
-    /// The `on_decision` callback asked to stop.
-    Aborted,
-}
-
-/// The result of [`replay_loop`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct ReplayOutcome {
-    pub end: ReplayEnd,
-    /// Frames processed.
-    pub frames: u64,
-    /// The segment being followed at the end.
-    pub segment: usize,
-    /// Segments in the route.
-    pub segments: usize,
-    /// Milestones reached.
-    pub milestones: usize,
-}
-
-/// Teaching (§IV-A): feeds every camera frame to the teacher until the camera's stream
-/// ends or `on_frame` breaks, then returns the route. The body is driven by someone else
-/// (a person, or a scripted path in the simulator); this loop only watches.
-pub fn teach_loop(
-    camera: &mut dyn Camera,
-    mut teacher: Teacher,
-    mut on_frame: impl FnMut(&Frame, &TeachStep) -> ControlFlow<()>,
-) -> Result<Route, DriveError> {
-    while let Some(frame) = camera.next_frame().map_err(DriveError::Camera)? {
-        let step = teacher.step(&frame)?;
-        if on_frame(&frame, &step).is_break() {
-            break;
-        }
+/// The checks every incoming frame passes, in this order, before the teacher or the
+/// replayer uses it: it has the run's size `(width, height)`, and a finite time after
+/// `previous_s` (the previous frame's; −∞ before the first). `frame_index` is its index in
+/// the run, for the error.
+pub(crate) fn check_frame(
+    frame_index: u64,
+    frame: &Frame,
+    (width, height): (usize, usize),
+    previous_s: f64,
+) -> Result<(), FrameError> {
+    let (w, h) = (frame.image.width(), frame.image.height());
+    if (w, h) != (width, height) {
+        return Err(FrameError::Size {
+            frame: frame_index,
+            width,
+            height,
+            got_width: w,
+            got_height: h,
+        });
     }
-    Ok(teacher.finish()?)
+    if !frame.time_s.is_finite() || frame.time_s <= previous_s {
+        return Err(FrameError::TimeNotIncreasing {
+            frame: frame_index,
+            time_s: frame.time_s,
+            previous_s,
+        });
+    }
+    Ok(())
 }
 
-/// Replay (§IV-B): each frame goes to the replayer, its command to the base, then the
-/// frame and decision to `on_decision` (logging, display; `Break` aborts). The base is
-/// commanded to stop when the route is finished, when the replayer is lost, when the
-/// stream ends, on abort, and on any error — a real robot never keeps its last command.
-pub fn replay_loop(
-    camera: &mut dyn Camera,
-    base: &mut dyn Base,
-    replayer: &mut Replayer,
-    mut on_decision: impl FnMut(&Frame, &Decision) -> ControlFlow<()>,
-) -> Result<ReplayOutcome, DriveError> {
-    let mut frames = 0u64;
-    let mut milestones = 0usize;
-    let result = (|| -> Result<ReplayEnd, DriveError> {
-        loop {
-            let Some(frame) = camera.next_frame().map_err(DriveError::Camera)? else {
-                return Ok(ReplayEnd::StreamEnded);
-            };
-            let decision = replayer.step(&frame)?;
-            frames += 1;
-            milestones += usize::from(decision.milestone.is_some());
-            base.command(decision.velocity).map_err(DriveError::Base)?;
-            let flow = on_decision(&frame, &decision);
-            match decision.state {
-                ReplayState::Finished => return Ok(ReplayEnd::Finished),
-                ReplayState::Lost => return Ok(ReplayEnd::Lost),
-                ReplayState::Driving | ReplayState::OccludedStopped => {}
-            }
-            if flow.is_break() {
-                return Ok(ReplayEnd::Aborted);
+/// `impl From<FrameError>` for an error enum with `FrameSize` and `TimeNotIncreasing`
+/// variants of [`FrameError`]'s fields, so that the teacher and the replayer report the
+/// frame checks each in its own words.
+macro_rules! frame_error_into {
+    ($error:ty) => {
+        impl From<$crate::drive::FrameError> for $error {
+            fn from(e: $crate::drive::FrameError) -> Self {
+                match e {
+                    $crate::drive::FrameError::Size {
+                        frame,
+                        width,
+                        height,
+                        got_width,
+                        got_height,
+                    } => Self::FrameSize {
+                        frame,
+                        width,
+                        height,
+                        got_width,
+                        got_height,
+                    },
+                    $crate::drive::FrameError::TimeNotIncreasing {
+                        frame,
+                        time_s,
+                        previous_s,
+                    } => Self::TimeNotIncreasing {
+                        frame,
+                        time_s,
+                        previous_s,
+                    },
+                }
             }
         }
-    })();
-    // Stop whatever happened; an error from the stop itself is reported only when the
-    // run had not already failed (the first failure is the one to explain).
-    let stopped = base.stop().map_err(DriveError::Base);
-    let end = result?;
-    stopped?;
-    Ok(ReplayOutcome {
-        end,
-        frames,
-        segment: replayer.segment(),
-        segments: replayer.route().segments.len(),
-        milestones,
-    })
+    };
 }
+pub(crate) use frame_error_into;
