@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use qualnav::replay::ReplayConfig;
 use qualnav::teach::TeachConfig;
+use qualnav_scenes::toml_locate;
 use serde::{Deserialize, Serialize};
 
 /// Why a trial file could not be used.
@@ -230,15 +231,11 @@ impl TrialSpec {
     /// Parses `text` as if read from `file`, resolving paths against `base_dir`.
     pub fn parse(text: &str, file: &Path, base_dir: PathBuf) -> Result<TrialSpec, SpecError> {
         let mut spec: TrialSpec = toml::from_str(text).map_err(|e| {
-            let span = e.span().unwrap_or(0..0);
-            let mut offset = span.start;
-            if span.is_empty() && offset > 0 && text.as_bytes().get(offset - 1) == Some(&b'\n') {
-                offset -= 1;
-            }
+            let (line, field) = toml_locate::parse_error_at(text, &e);
             SpecError::Parse {
                 file: file.to_path_buf(),
-                line: line_of(text, offset),
-                field: field_at(text, offset),
+                line,
+                field,
                 message: e.message().trim().to_string(),
             }
         })?;
@@ -349,7 +346,7 @@ impl TrialSpec {
     fn validate(&self, text: &str) -> Result<(), SpecError> {
         let invalid = |field: &str, message: String| SpecError::Invalid {
             file: self.file.clone(),
-            line: line_of_field(text, field),
+            line: toml_locate::line_of_field(text, field),
             field: field.to_string(),
             message,
         };
@@ -497,92 +494,5 @@ impl TrialSpec {
         qualnav::teach::Teacher::new(self.nav.teach.clone())
             .map_err(|e| invalid("nav.teach", e.to_string()))?;
         Ok(())
-    }
-}
-
-/// 1-based line of a byte offset.
-fn line_of(text: &str, offset: usize) -> usize {
-    let end = offset.min(text.len());
-    text.as_bytes()[..end]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
-}
-
-/// Dotted name of the key at `offset`: the enclosing `[table]` header plus the key of
-/// the line (`replay.forward_mps`), or `(file)` when the error has no place.
-fn field_at(text: &str, offset: usize) -> String {
-    let offset = offset.min(text.len());
-    let before = &text[..offset];
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    let line_end = text[offset..].find('\n').map_or(text.len(), |i| offset + i);
-    let line = text[line_start..line_end].trim();
-    let table = before[..line_start]
-        .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| l.starts_with('['))
-        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
-    if line.starts_with('[') {
-        return line
-            .trim_matches(|c| c == '[' || c == ']')
-            .trim()
-            .to_string();
-    }
-    let key = line.split('=').next().unwrap_or("").trim();
-    match (table, key.is_empty()) {
-        (Some(t), false) => format!("{t}.{key}"),
-        (Some(t), true) => t,
-        (None, false) => key.to_string(),
-        (None, true) => "(file)".into(),
-    }
-}
-
-/// The line where a dotted field is written (its key under its table), else the
-/// table's header, else 1.
-fn line_of_field(text: &str, field: &str) -> usize {
-    let (table, key) = match field.rsplit_once('.') {
-        Some((t, k)) => (t, k),
-        None => ("", field),
-    };
-    let mut current = String::new();
-    let mut header_line = None;
-    for (i, raw) in text.lines().enumerate() {
-        let l = raw.trim();
-        if l.starts_with('[') {
-            current = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
-            if current == field {
-                header_line = Some(i + 1);
-            }
-            continue;
-        }
-        let k = l.split('=').next().unwrap_or("").trim();
-        if current == table && k == key && l.contains('=') {
-            return i + 1;
-        }
-        // Inline table `start_offset = { lateral_m = ... }` under `[replay]`.
-        if let Some((t, inner)) = table.rsplit_once('.')
-            && current == t
-            && k == inner
-        {
-            return i + 1;
-        }
-    }
-    header_line.unwrap_or(1)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn field_names_come_from_the_table_and_key() {
-        let text = "name = \"x\"\n[replay]\nforward_mps = -1\n";
-        let offset = text.find("-1").unwrap();
-        assert_eq!(field_at(text, offset), "replay.forward_mps");
-        assert_eq!(line_of(text, offset), 3);
-        assert_eq!(line_of_field(text, "replay.forward_mps"), 3);
-        assert_eq!(line_of_field(text, "name"), 1);
     }
 }

@@ -13,6 +13,7 @@
 pub mod mesh;
 pub mod model;
 pub mod texture;
+pub mod toml_locate;
 mod validate;
 
 use std::path::{Path, PathBuf};
@@ -100,17 +101,11 @@ impl Scene {
     /// Parses `text` as if read from `file`, resolving assets against `base_dir`.
     pub fn parse(text: &str, file: &Path, base_dir: PathBuf) -> Result<Scene, SceneError> {
         let mut scene: Scene = toml::from_str(text).map_err(|e| {
-            let span = e.span().unwrap_or(0..0);
-            let mut offset = span.start;
-            // An empty span just after a line break (an unclosed table) belongs to the
-            // line it ends.
-            if span.is_empty() && offset > 0 && text.as_bytes().get(offset - 1) == Some(&b'\n') {
-                offset -= 1;
-            }
+            let (line, field) = toml_locate::parse_error_at(text, &e);
             SceneError::Parse {
                 file: file.to_path_buf(),
-                line: line_of(text, offset),
-                field: validate::field_at(text, offset),
+                line,
+                field,
                 message: e.message().trim().to_string(),
             }
         })?;
@@ -132,14 +127,4 @@ impl Scene {
     pub fn object_count(&self) -> usize {
         self.boxes.len() + self.cylinders.len() + self.billboards.len() + self.meshes.len()
     }
-}
-
-/// 1-based line of a byte offset.
-fn line_of(text: &str, offset: usize) -> usize {
-    let end = offset.min(text.len());
-    text.as_bytes()[..end]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
 }

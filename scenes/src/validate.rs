@@ -1,4 +1,4 @@
-//! Value checks after parsing, and mapping fields to lines of the file.
+//! Value checks after parsing, naming the field and its line ([`crate::toml_locate`]).
 //!
 //! serde/toml reject unknown fields and wrong types; this rejects values that parse but
 //! make no world (negative sizes, a ramp without rise, a path of one point, a missing
@@ -6,10 +6,8 @@
 
 use std::path::Path;
 
-use toml::Spanned;
-use toml::de::{DeTable, DeValue};
-
-use crate::{Material, Scene, SceneError, line_of};
+use crate::toml_locate::line_of_field;
+use crate::{Material, Scene, SceneError};
 
 /// One step of a field path: a key or an array index.
 #[derive(Clone, Debug)]
@@ -53,34 +51,13 @@ impl FieldPath {
 struct Checker<'a> {
     text: &'a str,
     file: &'a Path,
-    doc: Option<Spanned<DeTable<'a>>>,
 }
 
 impl Checker<'_> {
-    /// Byte offset of the deepest part of `path` present in the file.
-    fn offset_of(&self, path: &FieldPath) -> usize {
-        let Some(doc) = &self.doc else { return 0 };
-        let mut offset = doc.span().start;
-        let mut node: Option<&DeValue> = None;
-        let mut table: Option<&DeTable> = Some(doc.get_ref());
-        for seg in &path.0 {
-            let next = match (seg, table, node) {
-                (Seg::Key(k), Some(t), _) => t.get(*k),
-                (Seg::Index(i), _, Some(DeValue::Array(a))) => a.get(*i),
-                _ => None,
-            };
-            let Some(next) = next else { break };
-            offset = next.span().start;
-            node = Some(next.get_ref());
-            table = next.get_ref().as_table();
-        }
-        offset
-    }
-
     fn invalid(&self, path: &FieldPath, message: impl Into<String>) -> SceneError {
         SceneError::Invalid {
             file: self.file.to_path_buf(),
-            line: line_of(self.text, self.offset_of(path)),
+            line: line_of_field(self.text, &path.display()),
             field: path.display(),
             message: message.into(),
         }
@@ -89,7 +66,7 @@ impl Checker<'_> {
     fn asset(&self, path: &FieldPath, message: impl Into<String>) -> SceneError {
         SceneError::Asset {
             file: self.file.to_path_buf(),
-            line: line_of(self.text, self.offset_of(path)),
+            line: line_of_field(self.text, &path.display()),
             field: path.display(),
             message: message.into(),
         }
@@ -173,11 +150,7 @@ impl Checker<'_> {
 
 /// Checks every value of a parsed scene.
 pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), SceneError> {
-    let c = Checker {
-        text,
-        file,
-        doc: DeTable::parse(text).ok(),
-    };
+    let c = Checker { text, file };
     let root = FieldPath::default();
 
     let sky = root.key("sky");
@@ -314,55 +287,4 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         }
     }
     Ok(())
-}
-
-/// The dotted path of the field at byte `offset` (for parse errors), or `(file)`.
-pub(crate) fn field_at(text: &str, offset: usize) -> String {
-    let (doc, _) = DeTable::parse_recoverable(text);
-    let mut best: Option<(usize, String)> = None;
-    walk_table(doc.get_ref(), "", offset, &mut best);
-    best.map_or_else(|| "(file)".to_string(), |(_, p)| p)
-}
-
-/// Finds the deepest key whose key or value span contains `offset`; failing that the
-/// closest key that starts before it on the same entry.
-fn walk_table(t: &DeTable, prefix: &str, offset: usize, best: &mut Option<(usize, String)>) {
-    for (k, v) in t.iter() {
-        let path = if prefix.is_empty() {
-            k.get_ref().to_string()
-        } else {
-            format!("{prefix}.{}", k.get_ref())
-        };
-        walk_value(v, &path, k.span(), offset, best);
-    }
-}
-
-fn walk_value(
-    v: &Spanned<DeValue>,
-    path: &str,
-    key_span: std::ops::Range<usize>,
-    offset: usize,
-    best: &mut Option<(usize, String)>,
-) {
-    let vs = v.span();
-    let hit = key_span.contains(&offset) || vs.contains(&offset) || vs.start == offset;
-    let score = key_span.start.min(vs.start);
-    // Closest key at or before the offset, deeper paths win on ties.
-    if (hit || key_span.start <= offset)
-        && best.as_ref().is_none_or(|(s, p)| {
-            score > *s || (score == *s && p.len() < path.len()) || (hit && score >= *s)
-        })
-    {
-        *best = Some((score, path.to_string()));
-    }
-    match v.get_ref() {
-        DeValue::Table(t) => walk_table(t, path, offset, best),
-        DeValue::Array(a) => {
-            for (i, item) in a.iter().enumerate() {
-                let ip = format!("{path}[{i}]");
-                walk_value(item, &ip, item.span(), offset, best);
-            }
-        }
-        _ => {}
-    }
 }
