@@ -17,16 +17,17 @@ use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use qualnav::control::Vote;
+use qualnav::drive::DriveError;
 use qualnav::drive::{Frame, ReplayEnd, replay_loop, teach_loop};
-use qualnav::replay::{Decision, ReplayState, Replayer, TaughtMotion};
+use qualnav::replay::{Decision, ReplayError, ReplayState, Replayer, TaughtMotion};
 use qualnav::route::Route;
-use qualnav::teach::{TeachStep, Teacher};
+use qualnav::teach::{TeachError, TeachStep, Teacher};
 use qualnav_scenes::Scene;
 use qualnav_sim::base::{BaseConfig, OdometryConfig};
 use qualnav_sim::census::Census;
-use qualnav_sim::physics::{GroundTruth, P3atConfig, PhysicsConfig, World};
-use qualnav_sim::render::Renderer;
-use qualnav_sim::seam::{self, SeamConfig, Simulation};
+use qualnav_sim::physics::{GroundTruth, P3atConfig, PhysicsConfig, PhysicsError, World};
+use qualnav_sim::render::{RenderError, Renderer};
+use qualnav_sim::seam::{self, SeamConfig, SeamError, Simulation};
 use qualnav_sim::teacher::{SimTeacher, TeacherConfig};
 use qualnav_sim::timing::{TimedCamera, TimedRenderer};
 use serde::Serialize;
@@ -41,15 +42,22 @@ pub enum RunError {
     #[error("scene {0}")]
     Scene(#[from] qualnav_scenes::SceneError),
     #[error("physics world: {0}")]
-    Physics(String),
+    Physics(#[from] PhysicsError),
     #[error("simulation: {0}")]
-    Seam(String),
+    Seam(#[from] SeamError),
     #[error("renderer: {0}")]
-    Render(String),
+    Render(#[from] RenderError),
+    /// The simulated person could not drive the trial's waypoints.
     #[error("teaching: {0}")]
-    Teach(String),
+    SimTeacher(String),
+    #[error("teaching: {0}")]
+    Teach(#[from] TeachError),
+    #[error("teaching: {0}")]
+    TeachLoop(#[source] DriveError),
     #[error("replay: {0}")]
-    Replay(String),
+    Replay(#[from] ReplayError),
+    #[error("replay: {0}")]
+    ReplayLoop(#[source] DriveError),
 }
 
 /// How a replay ended.
@@ -273,8 +281,7 @@ fn simulation(
         start,
         yaw_deg,
         &PhysicsConfig::default(),
-    )
-    .map_err(|e| RunError::Physics(e.to_string()))?;
+    )?;
     Simulation::new(
         world,
         base.clone(),
@@ -285,7 +292,7 @@ fn simulation(
             record_every_step: true,
         },
     )
-    .map_err(|e| RunError::Seam(e.to_string()))
+    .map_err(RunError::from)
 }
 
 /// Runs one trial. `progress` is called on every frame.
@@ -341,11 +348,10 @@ pub fn run_trial_observed(
         },
         &base_config,
     )
-    .map_err(RunError::Teach)?;
+    .map_err(RunError::SimTeacher)?;
     sim.set_teacher(teacher);
-    let renderer =
-        Renderer::new(&scene, &camera_model).map_err(|e| RunError::Render(e.to_string()))?;
-    let census = Census::new(&scene, &camera_model).map_err(|e| RunError::Render(e.to_string()))?;
+    let renderer = Renderer::new(&scene, &camera_model)?;
+    let census = Census::new(&scene, &camera_model)?;
     let mut tally = CensusTally::new(census);
     let adapter = qualnav_sim::render::Gpu::shared()
         .map(|g| g.describe())
@@ -357,7 +363,7 @@ pub fn run_trial_observed(
     let t = Instant::now();
     let route = teach_loop(
         &mut camera,
-        Teacher::new(spec.nav.teach.clone()).map_err(|e| RunError::Teach(e.to_string()))?,
+        Teacher::new(spec.nav.teach.clone())?,
         |frame, step| {
             teach_frames += 1;
             // The physics stands at this frame's exposure until the next frame is asked for.
@@ -375,12 +381,12 @@ pub fn run_trial_observed(
             ControlFlow::Continue(())
         },
     )
-    .map_err(|e| RunError::Teach(e.to_string()))?;
+    .map_err(RunError::TeachLoop)?;
     loops += t.elapsed();
     let (teach_time_s, taught) = {
         let sim = shared.borrow();
         if !sim.teacher_done() {
-            return Err(RunError::Teach(format!(
+            return Err(RunError::SimTeacher(format!(
                 "the simulated teacher did not finish the path within {teach_limit_s:.0} s of simulated time (is the path blocked?)"
             )));
         }
@@ -428,8 +434,7 @@ pub fn run_trial_observed(
         spec.camera.rate_hz,
         limit_s,
     )?;
-    let mut renderer =
-        Renderer::new(&scene, &camera_model).map_err(|e| RunError::Render(e.to_string()))?;
+    let mut renderer = Renderer::new(&scene, &camera_model)?;
     renderer.set_lighting_delay_s(spec.replay.lighting_delay_s);
     let (shared, camera, mut base, _clock) =
         seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));
@@ -437,8 +442,7 @@ pub fn run_trial_observed(
     let mut replay_config = spec.replay_config();
     // The simulated person's odometry: how the robot moved in each taught segment.
     replay_config.taught_segments = taught_motion;
-    let mut replayer =
-        Replayer::new(route, replay_config).map_err(|e| RunError::Replay(e.to_string()))?;
+    let mut replayer = Replayer::new(route, replay_config)?;
     let segments = replayer.route().segments.len();
     let mut decisions = Vec::new();
     let mut stops = 0usize;
@@ -486,7 +490,7 @@ pub fn run_trial_observed(
         });
         ControlFlow::Continue(())
     })
-    .map_err(|e| RunError::Replay(e.to_string()))?;
+    .map_err(RunError::ReplayLoop)?;
     loops += t.elapsed();
     // Let the robot come to rest after the stop command (latency, deceleration) so the
     // final error is where it stands, as in the paper.
