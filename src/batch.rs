@@ -412,7 +412,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summary.push_str(&report::seeds_md(&groups));
     }
     let path = args.out.join("summary.md");
-    report::write_atomic(&path, summary.as_bytes())
+    // Every trial may have failed before making its directory: the summary still goes out.
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    qualnav_files::write_atomic(&path, summary.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     eprintln!(
         "batch: {n} trials in {wall_s:.0} s wall; summary {}",

@@ -1,0 +1,46 @@
+//! What a batch leaves in `results/` (ARCHITECTURE.md "Outputs"): per trial
+//! `metrics.json`, `trajectory.csv` (taught and replayed ground truth with the error
+//! against distance), `decisions.csv` (the navigator per replay frame), `trajectory.png`
+//! (top view, teach vs replay, Figs. 6/9), `error.png` (error vs distance), `mse.png`
+//! (MSE of the feature x-coordinates against the milestone vs frame, Fig. 5),
+//! `features.png` (normalized feature coordinates vs frame for three segments and their
+//! decision space, Fig. 8) and `summary.md` (the trial's numbers with its plots); and the
+//! batch's `summary.md` with the paper's numbers beside the measured ones. Every file
+//! goes through [`qualnav_files::write_atomic`], so an interrupted batch never leaves a
+//! half-written file that looks complete.
+//!
+//! - `trial`: one trial's directory ([`write_trial`], [`trial_md`], the CSVs).
+//! - `figures`: Figs. 5 and 8 from the replay's decisions.
+//! - `summary`: the batch's table ([`summary_md`]).
+//! - `seeds`: the across-seeds table ([`seeds_md`]).
+
+use std::path::PathBuf;
+
+mod figures;
+mod markdown;
+mod seeds;
+mod summary;
+mod trial;
+
+pub use figures::{features_figure, fig8_locations, fig8_segments, mse_figure, mse_series};
+pub use seeds::{SeedRuns, seeds_md};
+pub use summary::{SummaryRow, summary_md};
+pub use trial::{trajectory_csv, trial_md, write_trial, write_trial_with_recording};
+
+/// Why results could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: encoding: {message}")]
+    Encode { path: PathBuf, message: String },
+    #[error(transparent)]
+    Write(#[from] qualnav_files::WriteError),
+}
+
+#[cfg(test)]
+mod tests;
