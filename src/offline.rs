@@ -1,5 +1,6 @@
 //! Shared by the offline navigator commands (`teach`, `replay`, `route`): reading a
-//! directory of recorded frames and writing outputs atomically. `nav` itself does no I/O.
+//! directory of recorded frames. `nav` itself does no I/O; outputs are written with
+//! `qualnav_files`.
 
 use anyhow::{Context, Result, bail};
 use qualnav::drive::Frame;
@@ -112,33 +113,3 @@ impl FrameDir {
     }
 }
 
-/// Writes `bytes` to `path` via a temporary file in the same directory and a rename,
-/// so an interrupted run never leaves a half-written file that looks complete.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let name = path
-        .file_name()
-        .with_context(|| format!("output path {} has no file name", path.display()))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    std::fs::write(&tmp, bytes).with_context(|| {
-        format!(
-            "cannot write {} (temporary for {})",
-            tmp.display(),
-            path.display()
-        )
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        anyhow::anyhow!(e).context(format!(
-            "cannot move the output into place at {}",
-            path.display()
-        ))
-    })
-}

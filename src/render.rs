@@ -117,22 +117,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if let Some(out) = &args.out {
         let frame = renderer.render(&pose, args.time)?;
-        let dir = out.parent().filter(|p| !p.as_os_str().is_empty());
-        let tmp = tempfile_in(dir.unwrap_or(std::path::Path::new(".")), out)?;
-        let result = if args.gray {
-            image::GrayImage::from_raw(width, height, frame.gray.pixels().to_vec())
-                .context("gray frame has the wrong size")?
-                .save_with_format(&tmp, image::ImageFormat::Png)
+        let image = if args.gray {
+            image::DynamicImage::ImageLuma8(
+                image::GrayImage::from_raw(width, height, frame.gray.pixels().to_vec())
+                    .context("gray frame has the wrong size")?,
+            )
         } else {
-            image::RgbImage::from_raw(width, height, frame.rgb())
-                .context("rgb frame has the wrong size")?
-                .save_with_format(&tmp, image::ImageFormat::Png)
+            image::DynamicImage::ImageRgb8(
+                image::RgbImage::from_raw(width, height, frame.rgb())
+                    .context("rgb frame has the wrong size")?,
+            )
         };
-        if let Err(e) = result {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e).with_context(|| format!("cannot write {}", out.display()));
-        }
-        std::fs::rename(&tmp, out).with_context(|| format!("cannot write {}", out.display()))?;
+        let mut png = Vec::new();
+        image
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .with_context(|| format!("cannot write {}", out.display()))?;
+        qualnav_files::write_atomic(out, &png)?;
         log::info!(
             "wrote {} (mean gray {:.1})",
             out.display(),
@@ -140,19 +140,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// A temporary name beside `out`, so the final rename is atomic.
-fn tempfile_in(dir: &std::path::Path, out: &std::path::Path) -> anyhow::Result<PathBuf> {
-    let name = out
-        .file_name()
-        .with_context(|| format!("--out {} has no file name", out.display()))?;
-    if !dir.is_dir() {
-        bail!("--out: directory {} does not exist", dir.display());
-    }
-    Ok(dir.join(format!(
-        ".{}.{}.tmp",
-        name.to_string_lossy(),
-        std::process::id()
-    )))
 }

@@ -9,7 +9,7 @@ use qualnav::replay::{ReplayConfig, ReplayState, Replayer};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use crate::offline::{FrameDir, write_atomically};
+use crate::offline::FrameDir;
 use crate::route_cmd::load_route;
 
 /// Replay a route on recorded frames and log the decisions (§IV-B).
@@ -123,7 +123,7 @@ pub fn run(args: Args) -> Result<()> {
         last_segment = d.segment;
         index += 1;
     }
-    write_atomically(&args.out, csv.as_bytes())?;
+    qualnav_files::write_atomic(&args.out, csv.as_bytes())?;
     let end = match last_state {
         ReplayState::Finished => "finished: reached the last milestone".to_string(),
         ReplayState::Lost => format!("LOST in segment {last_segment}"),

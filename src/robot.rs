@@ -189,22 +189,6 @@ impl TeachRobotArgs {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same directory, so an
-/// interrupted run never leaves a half-written route.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .with_context(|| format!("--out {} names no file", path.display()))?;
-    let tmp = dir.join(format!(".{}.tmp", name.to_string_lossy()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
-}
-
 /// Teaches a route on the robot, driven from the keyboard.
 pub fn teach(
     robot_args: &RobotArgs,
@@ -262,7 +246,7 @@ pub fn teach(
     eprintln!();
     let route = route?;
     let bytes = route.to_bytes()?;
-    write_atomically(out, &bytes)?;
+    qualnav_files::write_atomic(out, &bytes)?;
     eprintln!(
         "wrote {} ({} segments, {} features){}",
         out.display(),

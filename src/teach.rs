@@ -6,7 +6,7 @@ use clap::Args as ClapArgs;
 use qualnav::teach::{TeachConfig, Teacher};
 use std::path::PathBuf;
 
-use crate::offline::{FrameDir, write_atomically};
+use crate::offline::FrameDir;
 
 /// Teach a route from recorded frames (§IV-A).
 #[derive(ClapArgs, Debug)]
@@ -70,7 +70,7 @@ pub fn run(args: Args) -> Result<()> {
         .finish()
         .with_context(|| format!("cannot make a route from {}", frames_dir.display()))?;
     let bytes = route.to_bytes().context("cannot encode the route")?;
-    write_atomically(&args.out, &bytes)?;
+    qualnav_files::write_atomic(&args.out, &bytes)?;
     println!(
         "taught {} segments ({} features) from {} frames; route written to {}",
         route.segments.len(),

@@ -161,7 +161,7 @@ fn track(args: Args) -> Result<()> {
     }
 
     match &args.out {
-        Some(path) => write_atomically(path, csv.as_bytes()),
+        Some(path) => Ok(qualnav_files::write_atomic(path, csv.as_bytes())?),
         None => {
             let mut stdout = std::io::stdout().lock();
             stdout
@@ -243,28 +243,4 @@ fn write_rows(csv: &mut String, frame: usize, tracks: &[Track]) {
             t.point.x, t.point.y, t.alpha, t.beta, t.residue, t.contrast
         );
     }
-}
-
-/// Writes to a temporary file beside `path`, then renames it over `path`, so `path` is
-/// either untouched or complete.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .with_context(|| format!("--out {} is not a file path", path.display()))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = std::fs::write(&tmp, bytes)
-        .and_then(|()| std::fs::rename(&tmp, path))
-        .with_context(|| format!("cannot write {}", path.display()));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
