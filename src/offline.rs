@@ -3,6 +3,7 @@
 //! `qualnav_files`.
 
 use anyhow::{Context, Result, bail};
+use clap::Args as ClapArgs;
 use qualnav::drive::Frame;
 use qualnav::image::GrayImage;
 use std::path::{Path, PathBuf};
@@ -113,3 +114,43 @@ impl FrameDir {
     }
 }
 
+/// `--frames DIR --fps FPS`: the recorded run an offline command reads. Each command says
+/// which run in the help of `--frames` (`#[command(mut_args(frames_help(...)))]`).
+#[derive(ClapArgs, Debug)]
+pub struct FramesArgs {
+    /// Directory of the run's frames (PNG/JPEG, name order).
+    #[arg(long, value_name = "DIR")]
+    #[cfg_attr(not(feature = "robot"), arg(required = true))]
+    #[cfg_attr(
+        feature = "robot",
+        arg(required_unless_present = "port", conflicts_with = "port")
+    )]
+    frames: Option<PathBuf>,
+    /// Frame rate of the recording, frames per second.
+    #[arg(long, default_value_t = 15.0)]
+    fps: f64,
+}
+
+/// Sets the help of `--frames` and leaves every other argument, and the order of all,
+/// as they are (`Command::mut_arg` would move `--frames` to the end of the usage line).
+pub fn frames_help(help: &'static str) -> impl FnMut(clap::Arg) -> clap::Arg {
+    move |arg| {
+        if arg.get_id() == "frames" {
+            arg.help(help)
+        } else {
+            arg
+        }
+    }
+}
+
+impl FramesArgs {
+    /// The frames directory; only the robot (`--robot`) does without one.
+    pub fn dir(&self) -> Result<&Path> {
+        self.frames.as_deref().context("--frames DIR is required")
+    }
+
+    /// The directory's frames, timestamped at `--fps`.
+    pub fn open(&self) -> Result<FrameDir> {
+        FrameDir::open(self.dir()?, self.fps)
+    }
+}

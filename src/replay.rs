@@ -9,7 +9,7 @@ use qualnav::replay::{ReplayConfig, ReplayState, Replayer};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use crate::offline::FrameDir;
+use crate::offline::{FramesArgs, frames_help};
 use crate::route_cmd::load_route;
 
 /// Replay a route on recorded frames and log the decisions (§IV-B).
@@ -23,21 +23,13 @@ Writes one CSV row per frame, header first:
   mse_px2   mean squared x error against the milestone, px² (empty: no features)
 and prints a summary. Example:
   qualnav replay --route run1.route --frames run2/ --fps 15 --out decisions.csv")]
+#[command(mut_args(frames_help("Directory of the replay run's frames (PNG/JPEG, name order)")))]
 pub struct Args {
     /// Route file written by `qualnav teach`.
     #[arg(long, value_name = "ROUTE")]
     route: PathBuf,
-    /// Directory of the replay run's frames (PNG/JPEG, name order).
-    #[arg(long, value_name = "DIR")]
-    #[cfg_attr(not(feature = "robot"), arg(required = true))]
-    #[cfg_attr(
-        feature = "robot",
-        arg(required_unless_present = "port", conflicts_with = "port")
-    )]
-    frames: Option<PathBuf>,
-    /// Frame rate of the recording, frames per second.
-    #[arg(long, default_value_t = 15.0)]
-    fps: f64,
+    #[command(flatten)]
+    frames: FramesArgs,
     /// Decisions CSV to write.
     #[arg(long, value_name = "CSV", default_value = "decisions.csv")]
     out: PathBuf,
@@ -69,9 +61,10 @@ pub fn run(args: Args) -> Result<()> {
     if args.robot.port.is_some() {
         return crate::robot::replay(&args.robot, route, config);
     }
-    let frames_dir = args.frames.as_deref().context("--frames DIR is required")?;
+    // Without --frames (and without the robot) fail before the route is checked.
+    args.frames.dir()?;
     let mut replayer = Replayer::new(route, config).context("cannot replay this route")?;
-    let mut frames = FrameDir::open(frames_dir, args.fps)?;
+    let mut frames = args.frames.open()?;
     let mut csv =
         String::from("frame,time_s,segment,state,n_left,n_right,command,mse_px2,tracked,file\n");
     let (mut straight, mut left, mut right, mut stopped) = (0usize, 0usize, 0usize, 0usize);

@@ -6,7 +6,7 @@ use clap::Args as ClapArgs;
 use qualnav::teach::{TeachConfig, Teacher};
 use std::path::PathBuf;
 
-use crate::offline::FrameDir;
+use crate::offline::{FramesArgs, frames_help};
 
 /// Teach a route from recorded frames (§IV-A).
 #[derive(ClapArgs, Debug)]
@@ -16,18 +16,10 @@ them frame_0000.png, frame_0001.png, ...); frame i is at time i/FPS. The route s
 per 0.8 s segment, the features that survived it (25×25 patch, first and milestone
 coordinates). Example:
   qualnav teach --frames run1/ --fps 15 --out run1.route")]
+#[command(mut_args(frames_help("Directory of the taught run's frames (PNG/JPEG, name order)")))]
 pub struct Args {
-    /// Directory of the taught run's frames (PNG/JPEG, name order).
-    #[arg(long, value_name = "DIR")]
-    #[cfg_attr(not(feature = "robot"), arg(required = true))]
-    #[cfg_attr(
-        feature = "robot",
-        arg(required_unless_present = "port", conflicts_with = "port")
-    )]
-    frames: Option<PathBuf>,
-    /// Frame rate of the recording, frames per second.
-    #[arg(long, default_value_t = 15.0)]
-    fps: f64,
+    #[command(flatten)]
+    frames: FramesArgs,
     /// Route file to write.
     #[arg(long, value_name = "ROUTE")]
     out: PathBuf,
@@ -53,9 +45,9 @@ pub fn run(args: Args) -> Result<()> {
     if args.robot.wants_robot() {
         return args.robot.teach(&args.out, config);
     }
-    let frames_dir = args.frames.as_deref().context("--frames DIR is required")?;
+    let frames_dir = args.frames.dir()?;
     let mut teacher = Teacher::new(config).context("invalid teaching options")?;
-    let mut frames = FrameDir::open(frames_dir, args.fps)?;
+    let mut frames = args.frames.open()?;
     let mut index = 0;
     while let Some(frame) = frames.next_frame()? {
         let step = teacher
