@@ -1,6 +1,6 @@
 //! qualnav experiments: the paper's trials (Chen & Birchfield 2006, §V) as files,
 //! run teach→replay in the simulator, measured against ground truth, and reported
-//! side by side with the paper's numbers (DESIGN.md "Scenes and trials", "Outputs").
+//! side by side with the paper's numbers (ARCHITECTURE.md "Scenes and trials", "Outputs").
 //!
 //! - [`spec`]: trial files (`experiments/*.toml`).
 //! - [`runner`]: one trial through the nav drive loops and the simulator seam.

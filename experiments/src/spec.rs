@@ -1,4 +1,4 @@
-//! Trial files (`experiments/*.toml`): one paper trial each (paper §V; DESIGN.md "Scenes
+//! Trial files (`experiments/*.toml`): one paper trial each (paper §V; ARCHITECTURE.md "Scenes
 //! and trials") — the world, the camera, the taught path and speeds, the replay speeds,
 //! the start perturbation, latency, navigator overrides, the seed, and the numbers the
 //! paper reports for the side-by-side table.

@@ -1,6 +1,6 @@
 //! The Rerun recording of a trial (feature `rerun`), read back with Rerun's own decoder:
 //! the tiny trial (1.5 m in the test room) recorded to an `.rrd` file must be complete
-//! (header, footer, manifest), hold every entity the recording promises (DESIGN.md
+//! (header, footer, manifest), hold every entity the recording promises (ARCHITECTURE.md
 //! "Outputs": robot pose and paths in 3D, the camera image with the features coloured by
 //! their vote, vote counts, MSE and segment over time) with the right archetypes, one row
 //! per frame, on the simulation's timelines only (no wall-clock `log_time`), and its
