@@ -1,7 +1,9 @@
 //! Shared by the offline navigator commands (`teach`, `replay`, `route`): reading a
-//! directory of recorded frames and writing outputs atomically. `nav` itself does no I/O.
+//! directory of recorded frames. `nav` itself does no I/O; outputs are written with
+//! `qualnav_files`.
 
 use anyhow::{Context, Result, bail};
+use clap::Args as ClapArgs;
 use qualnav::drive::Frame;
 use qualnav::image::GrayImage;
 use std::path::{Path, PathBuf};
@@ -112,33 +114,43 @@ impl FrameDir {
     }
 }
 
-/// Writes `bytes` to `path` via a temporary file in the same directory and a rename,
-/// so an interrupted run never leaves a half-written file that looks complete.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let name = path
-        .file_name()
-        .with_context(|| format!("output path {} has no file name", path.display()))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    std::fs::write(&tmp, bytes).with_context(|| {
-        format!(
-            "cannot write {} (temporary for {})",
-            tmp.display(),
-            path.display()
-        )
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        anyhow::anyhow!(e).context(format!(
-            "cannot move the output into place at {}",
-            path.display()
-        ))
-    })
+/// `--frames DIR --fps FPS`: the recorded run an offline command reads. Each command says
+/// which run in the help of `--frames` (`#[command(mut_args(frames_help(...)))]`).
+#[derive(ClapArgs, Debug)]
+pub struct FramesArgs {
+    /// Directory of the run's frames (PNG/JPEG, name order).
+    #[arg(long, value_name = "DIR")]
+    #[cfg_attr(not(feature = "robot"), arg(required = true))]
+    #[cfg_attr(
+        feature = "robot",
+        arg(required_unless_present = "port", conflicts_with = "port")
+    )]
+    frames: Option<PathBuf>,
+    /// Frame rate of the recording, frames per second.
+    #[arg(long, default_value_t = 15.0)]
+    fps: f64,
+}
+
+/// Sets the help of `--frames` and leaves every other argument, and the order of all,
+/// as they are (`Command::mut_arg` would move `--frames` to the end of the usage line).
+pub fn frames_help(help: &'static str) -> impl FnMut(clap::Arg) -> clap::Arg {
+    move |arg| {
+        if arg.get_id() == "frames" {
+            arg.help(help)
+        } else {
+            arg
+        }
+    }
+}
+
+impl FramesArgs {
+    /// The frames directory; only the robot (`--robot`) does without one.
+    pub fn dir(&self) -> Result<&Path> {
+        self.frames.as_deref().context("--frames DIR is required")
+    }
+
+    /// The directory's frames, timestamped at `--fps`.
+    pub fn open(&self) -> Result<FrameDir> {
+        FrameDir::open(self.dir()?, self.fps)
+    }
 }
