@@ -127,6 +127,7 @@ impl Default for CameraSpec {
 pub struct TeachSpec {
     /// Waypoints `[x, y]` in the world, metres; the robot starts on the first, facing
     /// the second.
+    #[serde(deserialize_with = "qualnav_scenes::exact::vec_of_arrays")]
     pub waypoints_m: Vec<[f64; 2]>,
     /// Teaching forward speed, m/s (paper indoors 0.1, outdoors 0.75).
     pub forward_mps: f64,
@@ -490,9 +491,68 @@ impl TrialSpec {
                 format!("expected a share between 0 and 1, got {s}"),
             ));
         }
+        for (field, rate) in [
+            ("teach.turn_rate_dps", self.teach.turn_rate_dps),
+            ("replay.turn_rate_dps", self.replay.turn_rate_dps),
+        ] {
+            if rate > self.base.max_turn_rate_dps {
+                return Err(invalid(
+                    field,
+                    format!(
+                        "{rate} °/s is above the base's max_turn_rate_dps = {} (raise base.max_turn_rate_dps)",
+                        self.base.max_turn_rate_dps
+                    ),
+                ));
+            }
+        }
+        // Frames are taken at physics steps: a faster camera would give two frames the
+        // same time.
+        let step_hz = qualnav_sim::physics::PhysicsConfig::default().step_hz;
+        if self.camera.rate_hz > step_hz {
+            return Err(invalid(
+                "camera.rate_hz",
+                format!(
+                    "expected at most {step_hz} Hz (the physics step rate), got {}",
+                    self.camera.rate_hz
+                ),
+            ));
+        }
         // The navigator checks its own configuration; name the section it lives in.
         qualnav::teach::Teacher::new(self.nav.teach.clone())
             .map_err(|e| invalid("nav.teach", e.to_string()))?;
+        self.replay_config().validate_settings().map_err(|e| {
+            let detail = match e {
+                qualnav::replay::ReplayError::Config(m) => m,
+                other => other.to_string(),
+            };
+            invalid(&nav_replay_field(&detail), detail)
+        })?;
+        // Last, every number against what its unit allows (a huge size parses but is
+        // never drawn); the checks above give the more specific messages first.
+        if let Ok(doc) = toml::de::DeTable::parse(text) {
+            qualnav_scenes::bounds::check_numbers(doc.get_ref()).map_err(|b| {
+                SpecError::Invalid {
+                    file: self.file.clone(),
+                    line: toml_locate::line_of(text, b.offset),
+                    field: b.field,
+                    message: b.message,
+                }
+            })?;
+        }
         Ok(())
+    }
+}
+
+/// The field a navigator configuration error is about: its messages begin with the
+/// field's name (`lost_timeout_s must be …`).
+fn nav_replay_field(message: &str) -> String {
+    let name = message
+        .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_' || c == '.'))
+        .next()
+        .unwrap_or_default();
+    if name.is_empty() {
+        "nav.replay".into()
+    } else {
+        format!("nav.replay.{name}")
     }
 }

@@ -210,3 +210,49 @@ fn lighting_delay_must_be_finite_seconds_within_a_day() {
     );
     assert_eq!(parse(&text).unwrap().replay.lighting_delay_s, 300.0);
 }
+
+#[test]
+fn a_waypoint_with_an_extra_element_is_rejected() {
+    let text = GOOD.replace("[[0.0, 0.0], [2.0, 0.0]]", "[[0, 0, \"x\"], [2.0, 0.0]]");
+    let e = parse(&text).expect_err("a waypoint of three elements");
+    assert_eq!(e.line(), Some(5), "{e}");
+    assert!(e.to_string().contains("exactly 2"), "{e}");
+}
+
+#[test]
+fn a_turn_rate_no_base_can_reach_is_rejected() {
+    let text = GOOD.replace("turn_rate_dps = 4.0", "turn_rate_dps = 1e6");
+    let e = parse(&text).expect_err("1e6 °/s");
+    assert_eq!(e.field(), Some("teach.turn_rate_dps"), "{e}");
+    assert_eq!(e.line(), Some(7), "{e}");
+}
+
+#[test]
+fn a_camera_faster_than_the_physics_step_is_rejected() {
+    let text = format!("{GOOD}\n[camera]\nrate_hz = 1e6\n");
+    let e = parse(&text).expect_err("a 1 MHz camera");
+    assert_eq!(e.field(), Some("camera.rate_hz"), "{e}");
+    assert!(e.to_string().contains("physics step"), "{e}");
+}
+
+#[test]
+fn bad_navigator_settings_are_reported_at_load_with_line_and_field() {
+    for (setting, field) in [
+        ("lost_timeout_s = -1", "nav.replay.lost_timeout_s"),
+        ("acquire_fraction = nan", "nav.replay.acquire_fraction"),
+    ] {
+        let text = format!("{GOOD}\n[nav.replay]\n{setting}\n");
+        let e = parse(&text).expect_err(setting);
+        assert_eq!(e.field(), Some(field), "{e}");
+        let line = text.lines().position(|l| l == setting).unwrap() + 1;
+        assert_eq!(e.line(), Some(line), "{e}");
+    }
+}
+
+#[test]
+fn huge_values_are_rejected_with_their_unit() {
+    let text = format!("{GOOD}time_limit_s = 1e300\n");
+    let e = parse(&text).expect_err("1e300 s");
+    assert_eq!(e.field(), Some("replay.time_limit_s"), "{e}");
+    assert!(e.to_string().contains(" s in magnitude"), "{e}");
+}

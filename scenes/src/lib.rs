@@ -113,6 +113,16 @@ impl Scene {
         })?;
         scene.base_dir = base_dir;
         validate::validate(&scene, text, file)?;
+        // Last, every number against what its unit allows; the checks above give the
+        // more specific messages first.
+        if let Ok(doc) = toml::de::DeTable::parse(text) {
+            bounds::check_numbers(doc.get_ref()).map_err(|b| SceneError::Invalid {
+                file: file.to_path_buf(),
+                line: toml_locate::line_of(text, b.offset),
+                field: b.field,
+                message: b.message,
+            })?;
+        }
         Ok(scene)
     }
 

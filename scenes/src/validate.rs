@@ -152,6 +152,12 @@ impl Checker<'_> {
 pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), SceneError> {
     let c = Checker { text, file };
     let root = FieldPath::default();
+    if scene.planes.is_empty() && scene.ramps.is_empty() && scene.heightfields.is_empty() {
+        return Err(c.invalid(
+            &root,
+            "the world has no ground: add a [[plane]], [[ramp]] or [[heightfield]]",
+        ));
+    }
 
     let sky = root.key("sky");
     c.colour(&sky.key("zenith_rgb"), &scene.sky.zenith_rgb)?;

@@ -320,3 +320,51 @@ fn trees_world_is_mostly_foliage() {
         s.object_count()
     );
 }
+
+#[test]
+fn an_array_with_an_extra_element_is_rejected() {
+    let text = GOOD.replace("size_m = [1, 2, 1.5]", "size_m = [14, 0.2, 3, 99]");
+    let e = err(&text);
+    assert!(matches!(e, SceneError::Parse { .. }), "{e}");
+    assert_eq!(e.line(), Some(line_with(&text, "[14, 0.2, 3, 99]")));
+    assert!(e.to_string().contains("exactly 3"), "{e}");
+}
+
+#[test]
+fn sizes_too_large_to_draw_are_rejected_with_their_unit() {
+    for (from, to, needle) in [
+        ("size_m = [1, 2, 1.5]", "size_m = [1e308, 1, 1]", "1e308"),
+        ("size_m = [20, 20]", "size_m = [1e9, 20]", "1e9"),
+        (
+            "size_m = [0.5, 0.5, 1.7]",
+            "size_m = [0.5, 0.5, 1e308]",
+            "1e308",
+        ),
+    ] {
+        let text = GOOD.replace(from, to);
+        let e = err(&text);
+        assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
+        assert_eq!(e.line(), Some(line_with(&text, needle)), "{e}");
+        assert!(e.to_string().contains("10000 m"), "{e}");
+    }
+    let ramp = format!(
+        "{GOOD}\n[[ramp]]\npose = {{ position_m = [0, 0, 0] }}\nwidth_m = 3\nlength_m = 10\nrise_m = 1e300\nmaterial = {{ texture = \"noise\" }}\n"
+    );
+    let e = Scene::from_toml_str(&ramp).expect_err("a ramp 1e300 m high");
+    assert!(e.field().is_some_and(|f| f.contains("rise_m")), "{e}");
+}
+
+#[test]
+fn an_empty_world_is_rejected() {
+    let e = err("");
+    assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
+    assert!(e.to_string().contains("no ground"), "{e}");
+}
+
+#[test]
+fn non_finite_numbers_are_rejected_wherever_they_are() {
+    let text = GOOD.replace("yaw_deg = 30", "yaw_deg = nan");
+    let e = err(&text);
+    assert_eq!(e.line(), Some(line_with(&text, "yaw_deg = nan")), "{e}");
+    assert!(e.to_string().contains("finite"), "{e}");
+}

@@ -205,6 +205,22 @@ impl ReplayConfig {
     /// given, must match); [`Replayer::new`](super::Replayer::new) calls it. The error
     /// names the first offending field.
     pub fn validate(&self, route: &Route) -> Result<(), ReplayError> {
+        self.validate_settings()?;
+        let taught = &self.taught_segments;
+        if !taught.is_empty() && taught.len() != route.segments.len() {
+            return Err(ReplayError::Config(format!(
+                "taught_segments has {} entries for a route of {} segments",
+                taught.len(),
+                route.segments.len()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Checks every field that does not depend on the route, so that a trial can report
+    /// a bad setting before it spends minutes teaching. The error names the first
+    /// offending field.
+    pub fn validate_settings(&self) -> Result<(), ReplayError> {
         if self.milestone_rise_frames == 0 {
             return Err(ReplayError::Config(
                 "milestone_rise_frames must be at least 1".into(),
@@ -227,15 +243,7 @@ impl ReplayConfig {
                 "taught_speed_mps must be a positive speed, got {v}"
             )));
         }
-        let taught = &self.taught_segments;
-        if !taught.is_empty() && taught.len() != route.segments.len() {
-            return Err(ReplayError::Config(format!(
-                "taught_segments has {} entries for a route of {} segments",
-                taught.len(),
-                route.segments.len()
-            )));
-        }
-        if let Some((i, m)) = taught.iter().enumerate().find(|(_, m)| {
+        if let Some((i, m)) = self.taught_segments.iter().enumerate().find(|(_, m)| {
             !(m.length_m.is_finite()
                 && m.length_m >= 0.0
                 && m.turn_deg.is_finite()
