@@ -189,45 +189,10 @@ fn load_gray(path: &Path) -> Result<GrayImage> {
 fn read_points(path: &Path, w: usize, h: usize) -> Result<Vec<Point>> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read points file {}", path.display()))?;
-    let mut lines = text.lines().enumerate();
-    let header = lines.next().map(|(_, l)| l.trim());
-    if header != Some("x,y") {
-        bail!(
-            "{}:1: expected the header `x,y`, got `{}`",
-            path.display(),
-            header.unwrap_or("")
-        );
-    }
-    let mut points = Vec::new();
-    for (i, line) in lines {
-        let line_no = i + 1;
-        let trimmed = line.trim();
-        if trimmed.is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = trimmed.split(',').map(str::trim).collect();
-        let parsed = match fields.as_slice() {
-            [x, y] => x.parse::<f32>().ok().zip(y.parse::<f32>().ok()),
-            _ => None,
-        };
-        let Some((x, y)) = parsed.filter(|(x, y)| x.is_finite() && y.is_finite()) else {
-            bail!(
-                "{}:{line_no}: expected two numbers `x,y`, got `{trimmed}`",
-                path.display()
-            );
-        };
-        if x < 0.0 || y < 0.0 || x > (w - 1) as f32 || y > (h - 1) as f32 {
-            bail!(
-                "{}:{line_no}: point ({x}, {y}) is outside the {w}×{h} frames",
-                path.display()
-            );
-        }
-        points.push(Point::new(x, y));
-    }
-    if points.is_empty() {
-        bail!("{}: no points after the header `x,y`", path.display());
-    }
-    Ok(points)
+    qualnav::klt::points::parse_points_csv(&text, w, h).map_err(|e| match e.line() {
+        Some(line) => anyhow::anyhow!("{}:{line}: {e}", path.display()),
+        None => anyhow::anyhow!("{}: {e}", path.display()),
+    })
 }
 
 fn write_rows(csv: &mut String, frame: usize, tracks: &[Track]) {

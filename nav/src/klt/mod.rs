@@ -7,6 +7,7 @@
 //! [`Pyramid`](crate::image::Pyramid)s so a frame's pyramid is built once and used both as
 //! the `to` of one step and the `from` of the next.
 
+pub mod points;
 mod select;
 mod track;
 
