@@ -85,12 +85,7 @@ pub fn check_writable_dir(dir: &Path) -> Result<(), WriteError> {
     loop {
         match std::fs::metadata(&probe) {
             Ok(meta) if meta.is_dir() => break,
-            Ok(meta) => {
-                return Err(WriteError::NotRegular {
-                    path: probe,
-                    kind: kind_of(&meta.file_type(), "a file where a directory is needed"),
-                });
-            }
+            Ok(_) => return Err(WriteError::NotADirectory { path: probe }),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 if !probe.pop() || probe.as_os_str().is_empty() {
                     probe = PathBuf::from(".");

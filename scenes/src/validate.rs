@@ -152,12 +152,6 @@ impl Checker<'_> {
 pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), SceneError> {
     let c = Checker { text, file };
     let root = FieldPath::default();
-    if scene.planes.is_empty() && scene.ramps.is_empty() && scene.heightfields.is_empty() {
-        return Err(c.invalid(
-            &root,
-            "the world has no ground: add a [[plane]], [[ramp]] or [[heightfield]]",
-        ));
-    }
 
     let sky = root.key("sky");
     c.colour(&sky.key("zenith_rgb"), &scene.sky.zenith_rgb)?;
@@ -291,6 +285,12 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
             c.in_range(&wpath.key("speed_mps"), wp.speed_mps, 0.0, 100.0)?;
             c.in_range(&wpath.key("wait_s"), wp.wait_s, 0.0, 1e9)?;
         }
+    }
+    if scene.planes.is_empty() && scene.ramps.is_empty() && scene.heightfields.is_empty() {
+        return Err(c.invalid(
+            &root.key("plane"),
+            "the world has no ground: add a [[plane]], [[ramp]] or [[heightfield]]",
+        ));
     }
     Ok(())
 }
