@@ -2,6 +2,9 @@
 //! replay, measured against ground truth, with the paper's numbers beside ours
 //! (crate `qualnav-experiments`).
 
+use crate::console::note;
+use crate::interrupt;
+use qualnav_files::StagedDir;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -169,23 +172,55 @@ impl Reporter {
         self.last = Some(Instant::now());
         self.last_phase = p.phase;
         if p.phase == "replay" {
-            eprintln!(
+            note!(
                 "{} replay: segment {}/{}, frame {}, sim {:.1}/{:.0} s",
-                self.label, p.segment, p.segments, p.frame, p.sim_time_s, p.sim_time_limit_s
+                self.label,
+                p.segment,
+                p.segments,
+                p.frame,
+                p.sim_time_s,
+                p.sim_time_limit_s
             );
         } else {
-            eprintln!(
+            note!(
                 "{} teach: segment {}, frame {}, sim {:.1} s",
-                self.label, p.segment, p.frame, p.sim_time_s
+                self.label,
+                p.segment,
+                p.frame,
+                p.sim_time_s
             );
         }
     }
 }
 
-fn load_all(paths: &[PathBuf]) -> anyhow::Result<Vec<TrialSpec>> {
+/// Loads every trial file and its world, and checks that `out` can take the results,
+/// before any trial runs: a typo in the last of ten files is reported in a second, not
+/// after an hour of simulation. Reports every bad file, not only the first.
+fn load_all(paths: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TrialSpec>> {
     let mut specs = Vec::new();
+    let mut problems = Vec::new();
     for p in paths {
-        specs.push(TrialSpec::load(p).with_context(|| format!("trial file {}", p.display()))?);
+        match TrialSpec::load(p) {
+            Ok(spec) => {
+                if let Err(e) = qualnav_scenes::Scene::load(spec.scene_path()) {
+                    problems.push(format!("trial file {}: world: {e}", p.display()));
+                }
+                specs.push(spec);
+            }
+            Err(e) => problems.push(format!("trial file {}: {e}", p.display())),
+        }
+    }
+    if let Err(e) = qualnav_files::check_writable_dir(out) {
+        problems.push(format!("--out: {e}"));
+    }
+    match problems.as_slice() {
+        [] => {}
+        [one] => bail!("{one}"),
+        many => bail!(
+            "{} problems, nothing was run:\n  {}",
+            many.len(),
+            many.join("\n  ")
+        ),
     }
     let mut names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
     names.sort();
@@ -216,9 +251,14 @@ fn run_one_trial(
         last_phase: "",
     };
     let dir = out.join(&spec.name);
+    // The trial's files are written into a staging directory beside `dir` and moved
+    // into place together: `dir` holds one complete run or nothing, never a mix.
+    let staged = StagedDir::begin(&dir).with_context(|| format!("preparing {}", dir.display()))?;
     let context = || format!("trial {} ({})", spec.name, spec.file.display());
     let (result, recording) = if rerun.wanted() {
-        record_trial(&spec, quick, &dir, rerun, &mut |p| reporter.report(p))?
+        record_trial(&spec, quick, staged.path(), rerun, &mut |p| {
+            reporter.report(p)
+        })?
     } else {
         let result = run_trial(&spec, quick, &mut |p| reporter.report(p)).with_context(context)?;
         (result, None)
@@ -226,11 +266,20 @@ fn run_one_trial(
     // The trial's summary links the recording: by name inside its directory.
     let link = recording
         .as_deref()
-        .map(|p| p.strip_prefix(&dir).unwrap_or(p));
-    report::write_trial_with_recording(&dir, &result, link)
+        .map(|p| p.strip_prefix(staged.path()).unwrap_or(p));
+    report::write_trial_with_recording(staged.path(), &result, link)
         .with_context(|| format!("writing {}", dir.display()))?;
+    let staging = staged.path().to_path_buf();
+    staged
+        .commit()
+        .with_context(|| format!("writing {}", dir.display()))?;
+    // A recording made inside the staging directory now lies in `dir`.
+    let recording = recording.map(|p| match p.strip_prefix(&staging) {
+        Ok(inside) => dir.join(inside),
+        Err(_) => p,
+    });
     if let Some(p) = &recording {
-        eprintln!(
+        note!(
             "{}: Rerun recording {} (open it with `rerun {}`)",
             result.name,
             p.display(),
@@ -239,7 +288,7 @@ fn run_one_trial(
     }
     let m = &result.metrics;
     let [paper_max, paper_final] = result.paper.errors_text();
-    eprintln!(
+    note!(
         "{}: {} ({}/{} segments, {} stops), max error {:.3} m, final {:.3} m, {:.0} % < 0.2 m; paper: {} max {} final {}; {:.0} s wall -> {}",
         result.name,
         result.replay.outcome.as_str(),
@@ -337,7 +386,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         args.trials.clone()
     };
-    let specs = load_all(&paths)?;
+    interrupt::remove_temporaries_on_signal();
+    let specs = load_all(&paths, &args.out)?;
     // Each trial once, or once per seed (trial index, the run's spec).
     let runs: Vec<(usize, TrialSpec)> = specs
         .iter()
@@ -359,7 +409,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut failed = Vec::new();
     for (i, (_, spec)) in runs.iter().enumerate() {
         let label = format!("[{}/{n}] {}", i + 1, spec.name);
-        eprintln!(
+        note!(
             "{label}: {} m, scene {}",
             format_len(spec, args.quick),
             spec.scene_path().display()
@@ -367,7 +417,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         match run_one_trial(spec, label, &args.out, args.quick, &plan) {
             Ok(r) => results.push(Ok(r)),
             Err(e) => {
-                eprintln!("error: {e:#}");
+                note!("error: {e:#}");
                 failed.push(spec.name.clone());
                 results.push(Err((
                     spec.name.clone(),
@@ -417,7 +467,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     qualnav_files::write_atomic(&path, summary.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
-    eprintln!(
+    note!(
         "batch: {n} trials in {wall_s:.0} s wall; summary {}",
         path.display()
     );
@@ -441,8 +491,10 @@ fn format_len(spec: &TrialSpec, quick: bool) -> String {
 }
 
 pub fn run_single(args: RunArgs) -> anyhow::Result<()> {
-    let spec = TrialSpec::load(&args.trial)
-        .with_context(|| format!("trial file {}", args.trial.display()))?;
+    interrupt::remove_temporaries_on_signal();
+    let spec = load_all(std::slice::from_ref(&args.trial), &args.out)?
+        .pop()
+        .expect("one trial file gives one trial");
     let label = spec.name.clone();
     #[cfg(feature = "rerun")]
     let plan = RerunPlan {

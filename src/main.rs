@@ -6,6 +6,10 @@
 
 use clap::{Parser, Subcommand};
 
+mod console;
+mod interrupt;
+mod numbers;
+
 // --- subcommand modules (one line each) ---
 mod batch;
 mod offline;
@@ -46,13 +50,25 @@ enum Command {
     Route(route_cmd::Args),
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
     // SAFETY: no other thread exists yet; Mesa reads the variable later, when the
     // renderer opens its device.
     unsafe { qualnav_sim::render::use_one_more_rasteriser_thread() };
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let cli = Cli::parse();
-    match cli.command {
+    match dispatch(cli.command).and_then(|()| Ok(console::flush()?)) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        // The reader of our output has gone (`| head`): nothing is wrong with the work.
+        Err(e) if console::is_closed_pipe(&e) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            console::note!("Error: {e:?}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(command: Command) -> anyhow::Result<()> {
+    match command {
         // --- dispatch (one arm each) ---
         Command::Batch(args) => batch::run(args),
         Command::Run(args) => batch::run_single(args),

@@ -127,7 +127,7 @@ pub struct FramesArgs {
     )]
     frames: Option<PathBuf>,
     /// Frame rate of the recording, frames per second.
-    #[arg(long, default_value_t = 15.0)]
+    #[arg(long, default_value_t = 15.0, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     fps: f64,
 }
 

@@ -1,6 +1,7 @@
 //! `qualnav render`: one frame of a world through a camera model, for looking at worlds
 //! and debugging them; `--bench N` times the full frame.
 
+use crate::console::outln;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -21,7 +22,7 @@ pub struct Args {
     #[arg(long, default_value = "webcam")]
     camera: String,
     /// Simulated time, seconds (lighting schedule, occluders).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = crate::numbers::non_negative)]
     time: f64,
     /// Image size WIDTHxHEIGHT.
     #[arg(long, default_value = "320x240")]
@@ -71,6 +72,7 @@ fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    crate::interrupt::remove_temporaries_on_signal();
     let [x, y, yaw] = parse_pose(&args.pose)?;
     let (width, height) = parse_size(&args.size)?;
     let mut camera = CameraModel::preset(&args.camera).with_context(|| {
@@ -104,7 +106,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             renderer.render(&pose, args.time + (i + 1) as f64 / 30.0)?;
         }
         let secs = start.elapsed().as_secs_f64();
-        println!(
+        outln!(
             "{n} frames {width}x{height} in {secs:.3} s: {:.1} frames/s ({:.2} ms/frame); \
              adapter {}; {} triangles, {} textured objects, render target {:?}",
             n as f64 / secs,
@@ -113,7 +115,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             renderer.triangles,
             renderer.textured_objects,
             renderer.render_size(),
-        );
+        )?;
     }
     if let Some(out) = &args.out {
         let frame = renderer.render(&pose, args.time)?;

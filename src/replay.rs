@@ -2,6 +2,7 @@
 //! on every frame of a directory as if it were driving, and the decisions are written as
 //! CSV. Open loop: the frames are fixed, so this shows what the navigator would command.
 
+use crate::console::outln;
 use anyhow::{Context, Result};
 use clap::Args as ClapArgs;
 use qualnav::control::{Command, ControlConfig};
@@ -34,10 +35,10 @@ pub struct Args {
     #[arg(long, value_name = "CSV", default_value = "decisions.csv")]
     out: PathBuf,
     /// Dead zone around the image centre, pixels.
-    #[arg(long, default_value_t = ControlConfig::default().dead_zone_px)]
+    #[arg(long, default_value_t = ControlConfig::default().dead_zone_px, allow_negative_numbers = true, value_parser = crate::numbers::non_negative_f32)]
     dead_zone_px: f32,
     /// Seconds stopped without re-acquiring the features before giving up (lost).
-    #[arg(long, default_value_t = ReplayConfig::default().lost_timeout_s)]
+    #[arg(long, default_value_t = ReplayConfig::default().lost_timeout_s, allow_negative_numbers = true, value_parser = crate::numbers::non_negative)]
     lost_timeout_s: f64,
     /// Replay on the real robot instead (`--robot PORT --camera DEV|DIR`); prints each
     /// decision instead of writing the CSV.
@@ -61,6 +62,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.robot.port.is_some() {
         return crate::robot::replay(&args.robot, route, config);
     }
+    crate::interrupt::remove_temporaries_on_signal();
     // Without --frames (and without the robot) fail before the route is checked.
     args.frames.dir()?;
     let mut replayer = Replayer::new(route, config).context("cannot replay this route")?;
@@ -125,17 +127,17 @@ pub fn run(args: Args) -> Result<()> {
         }
         ReplayState::Driving => format!("frames ran out while driving in segment {last_segment}"),
     };
-    println!("replayed {index} frames against {segments} segments: {end}");
-    println!("  commands: straight {straight}, left {left}, right {right}, stop {stopped}");
+    outln!("replayed {index} frames against {segments} segments: {end}")?;
+    outln!("  commands: straight {straight}, left {left}, right {right}, stop {stopped}")?;
     let reached: Vec<String> = milestones.iter().map(|(s, f)| format!("{s}@{f}")).collect();
-    println!(
+    outln!(
         "  milestones reached (segment@frame): {}",
         if reached.is_empty() {
             "none".into()
         } else {
             reached.join(" ")
         }
-    );
-    println!("  decisions written to {}", args.out.display());
+    )?;
+    outln!("  decisions written to {}", args.out.display())?;
     Ok(())
 }

@@ -6,6 +6,7 @@
 //! robot stopped, its motors disabled and the connection closed — see
 //! `qualnav_robot::safety` for the measures and `robot/README.md` for a first run.
 
+use crate::console::{note, note_raw, outln};
 use std::io::Write;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -41,16 +42,16 @@ pub struct RobotArgs {
     #[arg(long, default_value_t = 9600)]
     pub baud: u32,
     /// Frame rate a directory of frames is played at (--camera DIR).
-    #[arg(long = "camera-fps", value_name = "FPS", default_value_t = 15.0)]
+    #[arg(long = "camera-fps", value_name = "FPS", default_value_t = 15.0, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub camera_fps: f64,
     /// No command exceeds this forward speed, m/s (also sent to the robot as SETV).
-    #[arg(long = "max-speed", value_name = "M/S", default_value_t = 0.4)]
+    #[arg(long = "max-speed", value_name = "M/S", default_value_t = 0.4, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub max_speed_mps: f64,
     /// No command exceeds this turn rate, °/s (also sent as SETRV).
-    #[arg(long = "max-turn", value_name = "DEG/S", default_value_t = 20.0)]
+    #[arg(long = "max-turn", value_name = "DEG/S", default_value_t = 20.0, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub max_turn_dps: f64,
     /// Stop the run when the camera gives no frame for this long, seconds.
-    #[arg(long = "camera-timeout", value_name = "S", default_value_t = 1.0)]
+    #[arg(long = "camera-timeout", value_name = "S", default_value_t = 1.0, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub camera_timeout_s: f64,
     /// Reconnect this many times when the link drops (0: stop the run).
     #[arg(long, default_value_t = 0)]
@@ -110,13 +111,13 @@ impl RobotArgs {
             .with_context(|| format!("connecting to the robot on {spec}"))?;
         let (status, enabled) = robot.wait_for(Duration::from_secs(1), |s| s.motors_enabled());
         if !enabled {
-            eprintln!(
+            note!(
                 "warning: the robot reports its motors disabled: release the e-stop / press \
                  the MOTORS button, and check the battery"
             );
         }
         let id = robot.identity();
-        eprintln!(
+        note!(
             "robot: {} ({}/{}), battery {:.1} V, motors {}",
             id.name,
             id.class,
@@ -163,10 +164,10 @@ pub struct TeachRobotArgs {
     #[arg(long = "save-frames", value_name = "DIR", requires = "port")]
     pub save_frames: Option<PathBuf>,
     /// Teaching forward speed on the robot, m/s (paper indoors 0.1, outdoors 0.75).
-    #[arg(long = "teach-speed", value_name = "M/S", default_value_t = 0.1)]
+    #[arg(long = "teach-speed", value_name = "M/S", default_value_t = 0.1, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub speed_mps: f64,
     /// Teaching turn rate on the robot, °/s (paper indoors 4, outdoors 6).
-    #[arg(long = "teach-turn", value_name = "DEG/S", default_value_t = 4.0)]
+    #[arg(long = "teach-turn", value_name = "DEG/S", default_value_t = 4.0, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub turn_dps: f64,
 }
 
@@ -209,7 +210,7 @@ pub fn teach(
         .context("--save-frames")?;
     let mut camera = robot_args.camera(&stop)?;
     let robot = robot_args.connect()?;
-    eprintln!(
+    note!(
         "teaching at {:.0} mm/s and {:.1} °/s: arrows/WASD drive, space stops, q/Esc/Ctrl-C ends",
         speeds.forward_mps * 1000.0,
         speeds.turn_dps
@@ -228,9 +229,10 @@ pub fn teach(
                 |v| robot.set_velocity(v).map_err(|e| e.to_string()),
                 |v| {
                     // Raw mode: lines need an explicit carriage return.
-                    eprint!(
+                    note_raw!(
                         "\rcommand: {:+.3} m/s {:+.1} °/s      ",
-                        v.forward_mps, v.turn_rate_dps
+                        v.forward_mps,
+                        v.turn_rate_dps
                     );
                 },
             )
@@ -238,16 +240,16 @@ pub fn teach(
         },
         |_, step, _| {
             if let Some((segment, stored)) = step.closed {
-                eprint!("\r\nsegment {segment}: {stored} features stored\r\n");
+                note_raw!("\r\nsegment {segment}: {stored} features stored\r\n");
             }
         },
     );
     drop(raw);
-    eprintln!();
+    note!();
     let route = route?;
     let bytes = route.to_bytes()?;
     qualnav_files::write_atomic(out, &bytes)?;
-    eprintln!(
+    note!(
         "wrote {} ({} segments, {} features){}",
         out.display(),
         route.segments.len(),
@@ -299,9 +301,12 @@ pub fn replay(robot_args: &RobotArgs, route: Route, config: ReplayConfig) -> Res
         ControlFlow::Continue(())
     })?;
     let o = report.outcome;
-    eprintln!(
+    note!(
         "replay ended: {:?} after {} frames, {} of {} milestones; robot stopped, motors disabled",
-        o.end, o.frames, o.milestones, o.segments
+        o.end,
+        o.frames,
+        o.milestones,
+        o.segments
     );
     Ok(())
 }
@@ -321,7 +326,7 @@ enum RobotCommand {
         #[command(flatten)]
         robot: RobotArgs,
         /// How long to watch, seconds.
-        #[arg(long, default_value_t = 3.0)]
+        #[arg(long, default_value_t = 3.0, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
         seconds: f64,
     },
     /// Run an emulated P3-AT on a TCP port (try the CLI without hardware:
@@ -347,10 +352,10 @@ enum RobotCommand {
         #[arg(long)]
         route: PathBuf,
         /// Replay forward speed, m/s (paper indoors 0.04).
-        #[arg(long = "replay-speed")]
+        #[arg(long = "replay-speed", allow_negative_numbers = true, value_parser = crate::numbers::positive)]
         speed_mps: Option<f64>,
         /// Replay turn rate, °/s (paper indoors 3).
-        #[arg(long = "replay-turn")]
+        #[arg(long = "replay-turn", allow_negative_numbers = true, value_parser = crate::numbers::positive)]
         turn_dps: Option<f64>,
     },
 }
@@ -408,9 +413,7 @@ fn check(robot_args: &RobotArgs, seconds: f64) -> Result<()> {
     let robot = robot_args.connect()?;
     let (status, enabled) = robot.wait_for(Duration::from_secs(2), |s| s.motors_enabled());
     if !enabled {
-        eprintln!(
-            "warning: motors did not enable: check the e-stop / MOTORS button and the battery"
-        );
+        note!("warning: motors did not enable: check the e-stop / MOTORS button and the battery");
     }
     let end = std::time::Instant::now() + Duration::from_secs_f64(seconds);
     let mut last = status.sips;
@@ -418,7 +421,7 @@ fn check(robot_args: &RobotArgs, seconds: f64) -> Result<()> {
         robot.set_velocity(Velocity::STOP)?;
         std::thread::sleep(Duration::from_millis(500));
         let s = robot.status();
-        println!(
+        outln!(
             "SIPs {:4} (+{:2})  battery {:5.1} V  motors {:3}  stall {:3}  odo x {:+.3} y {:+.3} m th {:+.1}°  rejected {}",
             s.sips,
             s.sips - last,
@@ -429,11 +432,11 @@ fn check(robot_args: &RobotArgs, seconds: f64) -> Result<()> {
             s.pose.y_m,
             s.pose.theta_rad.to_degrees(),
             s.rejected
-        );
+        )?;
         last = s.sips;
     }
     robot.close()?;
-    println!("closed cleanly");
+    outln!("closed cleanly")?;
     Ok(())
 }
 
@@ -441,18 +444,18 @@ fn emulate(listen: &str) -> Result<()> {
     let stop = safety::ctrl_c_signal()?;
     let (emulator, addr) = Emulator::listen_tcp(listen, EmulatorConfig::default())
         .with_context(|| format!("listening on {listen}"))?;
-    eprintln!("emulated P3-AT listening on tcp:{addr} (Ctrl-C ends)");
+    note!("emulated P3-AT listening on tcp:{addr} (Ctrl-C ends)");
     let mut sessions = 0;
     while !stop.is_raised() {
         std::thread::sleep(Duration::from_millis(200));
         let s = emulator.state();
         if s.sessions != sessions {
             sessions = s.sessions;
-            eprintln!("client connected (session {sessions})");
+            note!("client connected (session {sessions})");
         }
     }
     let s = emulator.shutdown();
-    eprintln!(
+    note!(
         "emulator stopped: {} sessions, {} commands, pose ({:.0}, {:.0}) mm",
         s.sessions,
         s.commands.len(),

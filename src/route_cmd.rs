@@ -1,5 +1,6 @@
 //! `qualnav route` — look into route files (§IV-A's teaching database).
 
+use crate::console::outln;
 use anyhow::{Context, Result};
 use clap::{Args as ClapArgs, Subcommand};
 use qualnav::route::Route;
@@ -37,26 +38,26 @@ pub fn load_route(path: &Path) -> Result<Route> {
 fn inspect(path: &Path) -> Result<()> {
     let route = load_route(path)?;
     let s = &route.settings;
-    println!("route {}", path.display());
-    println!("  image           {}×{} px", s.image_width, s.image_height);
-    println!("  segment length  {} s", s.segment_duration_s);
-    println!("  patch           {}×{} px", s.patch_size, s.patch_size);
-    println!("  max features    {} per segment", s.max_features);
-    println!(
+    outln!("route {}", path.display())?;
+    outln!("  image           {}×{} px", s.image_width, s.image_height)?;
+    outln!("  segment length  {} s", s.segment_duration_s)?;
+    outln!("  patch           {}×{} px", s.patch_size, s.patch_size)?;
+    outln!("  max features    {} per segment", s.max_features)?;
+    outln!(
         "  segments        {} ({} features)",
         route.segments.len(),
         route.feature_count()
-    );
-    println!("  segment  frames      time_s          features");
+    )?;
+    outln!("  segment  frames      time_s          features")?;
     for (i, seg) in route.segments.iter().enumerate() {
-        println!(
+        outln!(
             "  {i:>7}  {:>4}..{:<5}  {:>6.2}..{:<6.2}  {:>8}",
             seg.first_frame,
             seg.milestone_frame,
             seg.first_time_s,
             seg.milestone_time_s,
             seg.features.len()
-        );
+        )?;
     }
     Ok(())
 }

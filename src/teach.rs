@@ -1,6 +1,7 @@
 //! `qualnav teach` — the teaching phase (§IV-A) on recorded frames: a directory of images
 //! in name order, timestamped at a constant frame rate, becomes a route file.
 
+use crate::console::outln;
 use anyhow::{Context, Result};
 use clap::Args as ClapArgs;
 use qualnav::teach::{TeachConfig, Teacher};
@@ -24,7 +25,7 @@ pub struct Args {
     #[arg(long, value_name = "ROUTE")]
     out: PathBuf,
     /// Segment length, seconds of travel time.
-    #[arg(long, default_value_t = TeachConfig::default().segment_duration_s)]
+    #[arg(long, default_value_t = TeachConfig::default().segment_duration_s, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     segment_s: f64,
     /// Most features selected per segment.
     #[arg(long, default_value_t = TeachConfig::default().max_features)]
@@ -45,6 +46,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.robot.wants_robot() {
         return args.robot.teach(&args.out, config);
     }
+    crate::interrupt::remove_temporaries_on_signal();
     let frames_dir = args.frames.dir()?;
     let mut teacher = Teacher::new(config).context("invalid teaching options")?;
     let mut frames = args.frames.open()?;
@@ -63,12 +65,12 @@ pub fn run(args: Args) -> Result<()> {
         .with_context(|| format!("cannot make a route from {}", frames_dir.display()))?;
     let bytes = route.to_bytes().context("cannot encode the route")?;
     qualnav_files::write_atomic(&args.out, &bytes)?;
-    println!(
+    outln!(
         "taught {} segments ({} features) from {} frames; route written to {}",
         route.segments.len(),
         route.feature_count(),
         frames.len(),
         args.out.display()
-    );
+    )?;
     Ok(())
 }

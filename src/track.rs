@@ -74,6 +74,7 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn track(args: Args) -> Result<()> {
+    crate::interrupt::remove_temporaries_on_signal();
     if args.window < 3 || args.window > KltConfig::MAX_WINDOW || args.window.is_multiple_of(2) {
         bail!(
             "--window must be odd, from 3 to {}, got {}",

@@ -1,6 +1,6 @@
 //! The default build carries none of the real robot's dependencies: without
 //! `--features robot`, `cargo tree` of the `qualnav` binary's package must not list the
-//! robot crate, the serial port, V4L2, terminal or signal crates. With the feature on,
+//! robot crate, the serial port, V4L2 or terminal crates. With the feature on,
 //! they must be there (so this test can tell the difference). Likewise the Rerun SDK:
 //! only `--features rerun` brings it (about 350 crates: arrow, tokio, tonic, ...).
 //!
@@ -11,14 +11,14 @@
 
 use std::process::Command;
 
-/// Crates only the robot needs.
-const ROBOT_ONLY: [&str; 6] = [
+/// Crates only the robot needs. Not ctrlc: every command that writes outputs uses it to
+/// remove unfinished ones on Ctrl-C (src/interrupt.rs).
+const ROBOT_ONLY: [&str; 5] = [
     "qualnav-robot",
     "serialport",
     "linux-video",
     "linux-video-core",
     "crossterm",
-    "ctrlc",
 ];
 
 /// Crates only Rerun recordings need (`--features rerun`). Not crossterm: the SDK's
