@@ -18,9 +18,9 @@ use std::time::{Duration, Instant};
 
 use qualnav::control::Vote;
 use qualnav::drive::Frame;
-use qualnav::run::{DriveError, ReplayEnd, replay_loop, teach_loop};
 use qualnav::replay::{Decision, ReplayError, ReplayState, Replayer, TaughtMotion};
 use qualnav::route::Route;
+use qualnav::run::{DriveError, ReplayEnd, replay_loop, teach_loop};
 use qualnav::teach::{TeachError, TeachStep, Teacher};
 use qualnav_scenes::Scene;
 use qualnav_sim::base::{BaseConfig, OdometryConfig};
