@@ -63,11 +63,14 @@ macro_rules! note {
     };
 }
 
-/// `eprint!` that never panics (no newline: raw-terminal progress lines).
+/// `eprint!` that never panics (no newline: the robot's raw-terminal progress lines).
+#[cfg(feature = "robot")]
 macro_rules! note_raw {
     ($($arg:tt)*) => {
         $crate::console::write_note(format_args!($($arg)*), false)
     };
 }
 
-pub(crate) use {note, note_raw, outln};
+#[cfg(feature = "robot")]
+pub(crate) use note_raw;
+pub(crate) use {note, outln};
