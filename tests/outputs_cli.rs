@@ -277,3 +277,37 @@ fn a_run_killed_at_any_moment_leaves_the_previous_result_or_nothing() {
     assert!(out.join("tiny/metrics.json").exists());
     assert_eq!(names(&out), ["tiny"]);
 }
+
+#[test]
+fn a_killed_batch_leaves_complete_trials_and_summaries_or_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("results");
+    let batch = || {
+        qualnav()
+            .arg("batch")
+            .arg(tiny())
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let started = Instant::now();
+    assert!(batch().wait().unwrap().success());
+    let full = started.elapsed();
+    let reference = dir.path().join("reference");
+    std::fs::rename(out.join("tiny"), &reference).unwrap();
+    for fraction in [0.5, 0.9, 0.97, 1.02] {
+        let mut child = batch();
+        std::thread::sleep(full.mul_f64(fraction));
+        let _ = child.kill();
+        let _ = child.wait();
+        complete_or_absent(&out, &reference);
+        let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+        assert!(summary.contains("[tiny](tiny/summary.md)"), "{summary}");
+    }
+    assert!(batch().wait().unwrap().success());
+    complete_or_absent(&out, &reference);
+    assert_eq!(names(&out), ["summary.md", "tiny"]);
+}

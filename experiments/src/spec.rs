@@ -462,6 +462,18 @@ impl TrialSpec {
         positive("replay.turn_rate_dps", self.replay.turn_rate_dps)?;
         if let Some(t) = self.replay.time_limit_s {
             positive("replay.time_limit_s", t)?;
+            // A limit the robot cannot meet even driving straight at full replay speed is
+            // a mistake, not a trial: say so instead of reporting a timeout.
+            let needed_s = self.path_length_m() / self.replay.forward_mps;
+            if t < needed_s {
+                return Err(invalid(
+                    "replay.time_limit_s",
+                    format!(
+                        "{t} s is shorter than the {needed_s:.1} s the path takes at replay.forward_mps = {} m/s",
+                        self.replay.forward_mps
+                    ),
+                ));
+            }
         }
         let delay = self.replay.lighting_delay_s;
         if !(delay.is_finite() && (0.0..=86_400.0).contains(&delay)) {

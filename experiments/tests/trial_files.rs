@@ -256,3 +256,11 @@ fn huge_values_are_rejected_with_their_unit() {
     assert_eq!(e.field(), Some("replay.time_limit_s"), "{e}");
     assert!(e.to_string().contains(" s in magnitude"), "{e}");
 }
+
+#[test]
+fn a_time_limit_shorter_than_the_path_takes_is_rejected() {
+    let text = format!("{GOOD}time_limit_s = 0.001\n");
+    let e = parse(&text).expect_err("0.001 s for 2 m at 0.04 m/s");
+    assert_eq!(e.field(), Some("replay.time_limit_s"), "{e}");
+    assert!(e.to_string().contains("shorter than the 50.0 s"), "{e}");
+}

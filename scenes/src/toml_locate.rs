@@ -29,7 +29,28 @@ pub fn parse_error_at(text: &str, error: &toml::de::Error) -> (usize, String) {
     if span.is_empty() && offset > 0 && text.as_bytes().get(offset - 1) == Some(&b'\n') {
         offset -= 1;
     }
-    (line_of(text, offset), field_at(text, offset))
+    let field = field_at(text, offset);
+    // A key missing from the top level has no place in the file; toml points at its
+    // start, which is often a comment. Name the missing key, on the first line that
+    // says something.
+    if let Some(missing) = missing_top_level_key(error.message())
+        && field == "(file)"
+    {
+        let first = text
+            .lines()
+            .position(|l| !(l.trim().is_empty() || l.trim_start().starts_with('#')))
+            .map_or(1, |i| i + 1);
+        return (first, missing.to_owned());
+    }
+    (line_of(text, offset), field)
+}
+
+/// The key of a serde "missing field `key`" message.
+fn missing_top_level_key(message: &str) -> Option<&str> {
+    message
+        .trim()
+        .strip_prefix("missing field `")?
+        .strip_suffix('`')
 }
 
 /// The line where the dotted field `path` is written: its value, or the deepest part of
@@ -159,5 +180,22 @@ mod tests {
         assert_eq!(line_of_field(text, "replay.forward_mps"), 3);
         assert_eq!(line_of_field(text, "name"), 1);
         assert_eq!(line_of_field(text, "box[1].size_m"), 7);
+    }
+}
+
+#[cfg(test)]
+mod missing_key_tests {
+    #[derive(Debug, serde::Deserialize)]
+    #[allow(dead_code)]
+    struct T {
+        scene: String,
+        name: String,
+    }
+
+    #[test]
+    fn a_missing_top_level_key_is_named_on_the_first_line_with_content() {
+        let text = "# a trial\n# more words\n\nname = \"t\"\n";
+        let e = toml::from_str::<T>(text).unwrap_err();
+        assert_eq!(super::parse_error_at(text, &e), (4, "scene".to_owned()));
     }
 }
