@@ -223,6 +223,13 @@ fn run_tiny(out: &Path) -> std::process::Child {
         .unwrap()
 }
 
+/// Sends `signal` to `child` unless it has already exited.
+fn send(child: &std::process::Child, signal: libc::c_int) {
+    // SAFETY: kill(2) on our own child's pid; the child is not reaped until `wait`.
+    let rc = unsafe { libc::kill(child.id() as libc::pid_t, signal) };
+    assert_eq!(rc, 0, "kill: {}", std::io::Error::last_os_error());
+}
+
 /// The trial's directory holds one complete run, or nothing.
 fn complete_or_absent(out: &Path, reference: &Path) {
     let run = out.join("tiny");
@@ -252,20 +259,17 @@ fn a_run_killed_at_any_moment_leaves_the_previous_result_or_nothing() {
     std::fs::create_dir_all(&out).unwrap();
     // Killed early, mid-way and late (the final write), by SIGKILL and by SIGINT.
     for fraction in [0.1, 0.5, 0.8, 0.9, 0.95, 0.99] {
-        for signal in ["-KILL", "-INT"] {
+        for signal in [libc::SIGKILL, libc::SIGINT] {
             let mut child = run_tiny(&out);
             std::thread::sleep(full.mul_f64(fraction));
-            let _ = Command::new("kill")
-                .arg(signal)
-                .arg(child.id().to_string())
-                .status();
+            send(&child, signal);
             let status = child.wait().unwrap();
             complete_or_absent(&out, &reference);
             let leftovers: Vec<String> = names(&out)
                 .into_iter()
                 .filter(|n| n.contains(".qualnav-tmp."))
                 .collect();
-            if signal == "-INT" && !status.success() {
+            if signal == libc::SIGINT && !status.success() {
                 assert_eq!(status.code(), Some(130), "Ctrl-C exits with 130");
                 assert!(leftovers.is_empty(), "Ctrl-C left {leftovers:?}");
             }
