@@ -286,10 +286,17 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
             c.in_range(&wpath.key("wait_s"), wp.wait_s, 0.0, 1e9)?;
         }
     }
-    if scene.planes.is_empty() && scene.ramps.is_empty() && scene.heightfields.is_empty() {
+    // A world with nothing in it renders an empty sky: almost certainly the wrong file
+    // (or an empty one). A world of objects without ground is fine to render.
+    if scene.object_count() == 0
+        && scene.occluders.is_empty()
+        && scene.planes.is_empty()
+        && scene.ramps.is_empty()
+        && scene.heightfields.is_empty()
+    {
         return Err(c.invalid(
             &root.key("plane"),
-            "the world has no ground: add a [[plane]], [[ramp]] or [[heightfield]]",
+            "the world is empty: add ground ([[plane]], [[ramp]], [[heightfield]]) or objects",
         ));
     }
     Ok(())

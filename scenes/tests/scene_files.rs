@@ -358,7 +358,7 @@ fn sizes_too_large_to_draw_are_rejected_with_their_unit() {
 fn an_empty_world_is_rejected() {
     let e = err("");
     assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
-    assert!(e.to_string().contains("no ground"), "{e}");
+    assert!(e.to_string().contains("the world is empty"), "{e}");
 }
 
 #[test]
