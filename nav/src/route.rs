@@ -168,6 +168,14 @@ impl Route {
             p.x.is_finite() && p.y.is_finite() && (0.0..w).contains(&p.x) && (0.0..h).contains(&p.y)
         };
         for (i, seg) in self.segments.iter().enumerate() {
+            // NaN compares false with everything: check finiteness before order, or a
+            // NaN time passes both.
+            if !(seg.first_time_s.is_finite() && seg.milestone_time_s.is_finite()) {
+                return Err(RouteError::Invalid(format!(
+                    "segment {i}: times {} s and {} s must be finite",
+                    seg.first_time_s, seg.milestone_time_s
+                )));
+            }
             if seg.milestone_frame < seg.first_frame || seg.milestone_time_s < seg.first_time_s {
                 return Err(RouteError::Invalid(format!(
                     "segment {i} ends (frame {}, {} s) before it starts (frame {}, {} s)",

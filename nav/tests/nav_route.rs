@@ -104,3 +104,15 @@ fn padded_file_is_rejected() {
         RouteError::TrailingBytes { extra: 4 }
     );
 }
+
+#[test]
+fn a_non_finite_segment_time_is_invalid() {
+    // NaN compares false with everything, so it would pass the order check.
+    for bad in [f64::NAN, f64::INFINITY] {
+        let mut r = route();
+        r.segments[0].milestone_time_s = bad;
+        let bytes = r.to_bytes().unwrap();
+        let e = Route::from_bytes(&bytes).unwrap_err();
+        assert!(e.to_string().contains("must be finite"), "{e}");
+    }
+}
