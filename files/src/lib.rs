@@ -68,16 +68,6 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     staged.commit()
 }
 
-/// Checks, without writing anything, that `path` could be written by [`write_atomic`]:
-/// it is a regular file or does not exist, and its directory exists and accepts a new
-/// file. Commands call this before long work so a bad `--out` fails in a second.
-pub fn check_writable(path: &Path) -> Result<(), WriteError> {
-    let target = resolve(path)?;
-    let staged = Staged::begin_resolved(path, target)?;
-    drop(staged);
-    Ok(())
-}
-
 /// Checks that `dir` is a directory that accepts new files, or does not exist yet but
 /// could be created (its nearest existing ancestor is a writable directory).
 pub fn check_writable_dir(dir: &Path) -> Result<(), WriteError> {
@@ -121,11 +111,8 @@ pub struct Staged {
 impl Staged {
     /// Creates the temporary file for `path` after checking that `path` may be written.
     pub fn begin(path: &Path) -> Result<Self, WriteError> {
+        let given = path;
         let target = resolve(path)?;
-        Self::begin_resolved(path, target)
-    }
-
-    fn begin_resolved(given: &Path, target: PathBuf) -> Result<Self, WriteError> {
         let name = target
             .file_name()
             .ok_or_else(|| WriteError::NoFileName {

@@ -54,11 +54,6 @@ impl StagedDir {
         &self.tmp
     }
 
-    /// The directory the results will have once committed.
-    pub fn target(&self) -> &Path {
-        &self.target
-    }
-
     /// Moves the results into place, replacing the previous ones. The previous
     /// directory is first renamed aside, so at every moment the target holds one
     /// complete run or nothing.

@@ -42,7 +42,7 @@ fn refuses_a_directory_and_leaves_it_alone() {
 #[cfg(unix)]
 #[test]
 fn refuses_a_device_instead_of_renaming_over_it() {
-    let err = check_writable(Path::new("/dev/null")).unwrap_err();
+    let err = Staged::begin(Path::new("/dev/null")).unwrap_err();
     assert!(err.to_string().contains("character device"), "{err}");
     assert!(!std::fs::metadata("/dev/null").unwrap().is_file());
 }
@@ -96,7 +96,6 @@ fn a_dropped_stage_leaves_nothing_and_the_old_file_intact() {
 #[test]
 fn check_writable_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    check_writable(&dir.path().join("new.png")).unwrap();
     check_writable_dir(&dir.path().join("not/yet")).unwrap();
     assert!(names(dir.path()).is_empty());
     let file = dir.path().join("f");
