@@ -5,6 +5,8 @@
 //! - [`spec`]: trial files (`experiments/*.toml`).
 //! - [`runner`]: one trial through the nav drive loops and the simulator seam.
 //! - [`metrics`]: error against the taught path vs distance travelled.
+//! - [`charts`]: parameter-sweep charts (success rate, heatmap, error spread) drawn
+//!   with `plotters` and a bundled font.
 //! - [`census`]: what the features lay on (ground, structure, vegetation, occluder,
 //!   sky), and the replay's features found off their taught place.
 //! - [`report`]: per-trial files, plots and the summary table, written atomically.
@@ -13,6 +15,7 @@
 //!   that records a trial to a Rerun `.rrd` file or a spawned viewer.
 
 pub mod census;
+pub mod charts;
 pub mod metrics;
 pub mod plot;
 #[cfg(feature = "rerun")]
