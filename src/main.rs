@@ -18,6 +18,7 @@ mod replay;
 #[cfg(feature = "robot")]
 mod robot;
 mod route_cmd;
+mod sweep;
 mod teach;
 mod track;
 
@@ -36,6 +37,8 @@ enum Command {
     Batch(batch::Args),
     /// Run one trial file in simulation (teach, then replay) and write its results.
     Run(batch::RunArgs),
+    /// Run a trial over a grid of settings × seeds: here, or as a Slurm job array.
+    Sweep(sweep::Args),
     /// The real Pioneer 3-AT: check, emulate, teach, replay (built with --features robot).
     #[cfg(feature = "robot")]
     Robot(robot::Args),
@@ -72,6 +75,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         // --- dispatch (one arm each) ---
         Command::Batch(args) => batch::run(args),
         Command::Run(args) => batch::run_single(args),
+        Command::Sweep(args) => sweep::run(args),
         #[cfg(feature = "robot")]
         Command::Robot(args) => robot::run(args),
         Command::Render(args) => render::run(args),

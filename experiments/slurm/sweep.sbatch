@@ -16,7 +16,7 @@
 #     experiments/slurm/sweep.sbatch DIR [K]
 #   squeue --me                                  # watch
 #   qualnav sweep collect DIR                    # afterwards: runs.csv, summary.md, plots;
-#                                                # exit status 2 names missing/failed runs
+#                                                # a non-zero exit names missing/failed runs
 #
 # T = ceil(runs / K) array tasks. K (runs per task, default 1): raise it when one run is
 # short next to the scheduler's overhead (a run of under a minute or so), or to keep the

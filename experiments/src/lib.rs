@@ -11,6 +11,8 @@
 //!   sky), and the replay's features found off their taught place.
 //! - [`report`]: per-trial files, plots and the summary table, written atomically.
 //! - [`plot`]: small PNG line and scatter plots.
+//! - [`sweep`]: one trial over a grid of settings × seeds (`qualnav sweep`), planned,
+//!   run in shards, collected into a success-rate report.
 //! - `recording` (cargo feature `rerun`, off by default): a [`runner::TrialObserver`]
 //!   that records a trial to a Rerun `.rrd` file or a spawned viewer.
 
@@ -23,12 +25,13 @@ pub mod recording;
 pub mod report;
 pub mod runner;
 pub mod spec;
+pub mod sweep;
 
 use std::path::{Path, PathBuf};
 
 pub use runner::{
     NoObserver, Outcome, Progress, RunError, TrialObserver, TrialResult, run_trial,
-    run_trial_observed,
+    run_trial_in_scene, run_trial_observed,
 };
 pub use spec::{SpecError, TrialSpec};
 

@@ -313,7 +313,20 @@ pub fn run_trial_observed(
 ) -> Result<TrialResult, RunError> {
     let started = Instant::now();
     let scene = Scene::load(spec.scene_path())?;
-    observer.trial_started(spec, &scene);
+    run_trial_in_scene(spec, &scene, quick, progress, observer, started)
+}
+
+/// Runs one trial in a world already loaded (a sweep changes the trial's world file
+/// before it runs: `crate::sweep`). `started` is when the trial's wall time began.
+pub fn run_trial_in_scene(
+    spec: &TrialSpec,
+    scene: &Scene,
+    quick: bool,
+    progress: &mut dyn FnMut(&Progress),
+    observer: &mut dyn TrialObserver,
+    started: Instant,
+) -> Result<TrialResult, RunError> {
+    observer.trial_started(spec, scene);
     let camera_model = spec.camera_model();
     let base_config = spec.base.clone();
     let wp = &spec.teach.waypoints_m;
@@ -332,7 +345,7 @@ pub fn run_trial_observed(
         + 360.0 * (wp.len() as f64) / spec.teach.turn_rate_dps
         + 30.0;
     let mut sim = simulation(
-        &scene,
+        scene,
         start,
         start_yaw_deg,
         &base_config,
@@ -350,8 +363,8 @@ pub fn run_trial_observed(
     )
     .map_err(RunError::SimTeacher)?;
     sim.set_teacher(teacher);
-    let renderer = Renderer::new(&scene, &camera_model)?;
-    let census = Census::new(&scene, &camera_model)?;
+    let renderer = Renderer::new(scene, &camera_model)?;
+    let census = Census::new(scene, &camera_model)?;
     let mut tally = CensusTally::new(census);
     let adapter = qualnav_sim::render::Gpu::shared()
         .map(|g| g.describe())
@@ -427,14 +440,14 @@ pub fn run_trial_observed(
     ];
     let limit_s = spec.replay_time_limit_s();
     let sim = simulation(
-        &scene,
+        scene,
         replay_start,
         start_yaw_deg + o.yaw_deg,
         &base_config,
         spec.camera.rate_hz,
         limit_s,
     )?;
-    let mut renderer = Renderer::new(&scene, &camera_model)?;
+    let mut renderer = Renderer::new(scene, &camera_model)?;
     renderer.set_lighting_delay_s(spec.replay.lighting_delay_s);
     let (shared, camera, mut base, _clock) =
         seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));

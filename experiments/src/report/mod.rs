@@ -23,9 +23,10 @@ mod summary;
 mod trial;
 
 pub use figures::{features_figure, fig8_locations, fig8_segments, mse_figure, mse_series};
+pub(crate) use seeds::median_and_p90;
 pub use seeds::{SeedRuns, seeds_md};
 pub use summary::{SummaryRow, summary_md};
-pub use trial::{trajectory_csv, trial_md, write_trial, write_trial_with_recording};
+pub use trial::{trajectory_csv, trial_md, write_png, write_trial, write_trial_with_recording};
 
 /// Why results could not be written.
 #[derive(Debug, thiserror::Error)]

@@ -83,7 +83,7 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
 }
 
 /// The median and the 90th percentile (nearest rank) of `values`; None when empty.
-pub(super) fn median_and_p90(mut values: Vec<f64>) -> Option<(f64, f64)> {
+pub(crate) fn median_and_p90(mut values: Vec<f64>) -> Option<(f64, f64)> {
     if values.is_empty() {
         return None;
     }

@@ -57,7 +57,8 @@ fn decisions_csv(r: &TrialResult) -> String {
     s
 }
 
-fn png(path: &Path, img: &image::RgbImage) -> Result<(), ReportError> {
+/// Encodes `img` as PNG and writes it atomically.
+pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<(), ReportError> {
     let mut bytes = Vec::new();
     img.write_to(
         &mut std::io::Cursor::new(&mut bytes),
@@ -148,7 +149,7 @@ pub fn write_trial_with_recording(
         ],
     );
     let p = dir.join("trajectory.png");
-    png(&p, &top)?;
+    write_png(&p, &top)?;
     written.push(p);
     let err: Vec<[f64; 2]> = r.errors.iter().map(|e| [e.distance_m, e.error_m]).collect();
     let title = format!("{} ERROR VS DISTANCE", r.name);
@@ -170,13 +171,13 @@ pub fn write_trial_with_recording(
         }],
     );
     let p = dir.join("error.png");
-    png(&p, &ep)?;
+    write_png(&p, &ep)?;
     written.push(p);
     let p = dir.join("mse.png");
-    png(&p, &mse_figure(r))?;
+    write_png(&p, &mse_figure(r))?;
     written.push(p);
     let p = dir.join("features.png");
-    png(&p, &features_figure(r))?;
+    write_png(&p, &features_figure(r))?;
     written.push(p);
     let p = dir.join("summary.md");
     write_atomic(&p, trial_md(r, recording).as_bytes())?;
