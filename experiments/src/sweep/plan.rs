@@ -372,8 +372,12 @@ impl Plan {
         if self.seeds != old.seeds {
             what.push("seeds");
         }
-        if self.axes != old.axes || self.runs != old.runs || self.name != old.name {
-            what.push("axes or runs");
+        if self.axes != old.axes || self.name != old.name {
+            what.push("axes");
+        }
+        // Seeds and axes change the runs too; the sample alone changes only them.
+        if what.is_empty() && self.runs != old.runs {
+            what.push("runs (sample)");
         }
         if what.is_empty() {
             what.push("sweep file");
