@@ -110,6 +110,9 @@ enum SweepCommand {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.command.is_none() {
+        stop_workers_on_signal();
+    }
     interrupt::remove_temporaries_on_signal();
     match args.command {
         Some(SweepCommand::Plan { sweep, out, plan }) => plan_only(&sweep, &out, &plan),
@@ -292,6 +295,43 @@ fn collect(dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The workers' process ids, for the signal handler.
+static WORKERS: std::sync::Mutex<Vec<u32>> = std::sync::Mutex::new(Vec::new());
+
+/// On Ctrl-C or SIGTERM, the local sweep passes SIGTERM to its workers and gives them a
+/// few seconds to remove their unfinished run directories (their own handler), then
+/// removes its own temporaries and exits with 130. (A `kill -9` of the sweep kills the
+/// workers through `die_with_parent`; the next run there clears what they left.)
+fn stop_workers_on_signal() {
+    let _ = ctrlc::set_handler(|| {
+        let pids = WORKERS.lock().map(|w| w.clone()).unwrap_or_default();
+        for &pid in &pids {
+            // SAFETY: kill(2) on a child of ours; a stale pid was reaped by us only
+            // after we removed it from WORKERS.
+            unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < deadline && pids.iter().any(|&p| is_running(p)) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let removed = qualnav_files::remove_live_temps();
+        note!(
+            "interrupted: {} worker(s) stopped, {removed} unfinished output(s) removed; run the same command to resume",
+            pids.len()
+        );
+        std::process::exit(130);
+    });
+}
+
+/// Whether process `pid` is running (not gone, not a zombie waiting to be reaped).
+fn is_running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+        stat.rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| state != "Z" && state != "X")
+    })
+}
+
 /// A worker: the child process running one run.
 struct Worker {
     index: usize,
@@ -317,6 +357,9 @@ fn spawn_worker(dir: &Path, index: usize) -> anyhow::Result<Worker> {
     let child = command
         .spawn()
         .with_context(|| format!("starting the worker for run {index}"))?;
+    if let Ok(mut w) = WORKERS.lock() {
+        w.push(child.id());
+    }
     Ok(Worker { index, child })
 }
 
@@ -392,6 +435,9 @@ fn local(sweep: &Path, out: &Path, flags: &PlanFlags, jobs: usize) -> anyhow::Re
                 continue;
             }
             let worker = running.swap_remove(k);
+            if let Ok(mut w) = WORKERS.lock() {
+                w.retain(|&pid| pid != worker.child.id());
+            }
             let state = store::state(out, worker.index);
             match &state {
                 RunState::Finished(_) => finished_here += 1,

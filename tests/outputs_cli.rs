@@ -199,6 +199,97 @@ fn run_refuses_an_out_it_cannot_write_before_teaching() {
     assert_eq!(std::fs::read(&file).unwrap(), b"not a directory");
 }
 
+/// Makes `dir` unwritable, also for root (who ignores permission bits): the immutable
+/// attribute (`chattr +i`) where the process is root, else mode 0555. Returns false when
+/// neither works here (root on a filesystem without the attribute).
+fn make_read_only(dir: &Path) -> bool {
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    if root {
+        let ok = Command::new("chattr")
+            .arg("+i")
+            .arg(dir)
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            return false;
+        }
+    } else {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o555)).unwrap();
+    }
+    std::fs::write(dir.join("probe"), b"").is_err()
+}
+
+fn make_writable(dir: &Path) {
+    let _ = Command::new("chattr").arg("-i").arg(dir).status();
+    use std::os::unix::fs::PermissionsExt;
+    let _ = std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o755));
+}
+
+#[test]
+fn run_batch_and_sweep_refuse_a_read_only_out_before_working() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("read-only");
+    std::fs::create_dir(&out).unwrap();
+    if !make_read_only(&out) {
+        make_writable(&out);
+        eprintln!("cannot make a read-only directory here: nothing to test");
+        return;
+    }
+    let sweep = dir.path().join("s.toml");
+    std::fs::write(
+        &sweep,
+        format!(
+            "trial = {:?}\n[[axis]]\nfield = \"replay.start_offset.lateral_m\"\nvalues = [0.0]\n",
+            tiny().display().to_string()
+        ),
+    )
+    .unwrap();
+    let commands: [Vec<std::ffi::OsString>; 3] = [
+        vec![
+            "run".into(),
+            tiny().into(),
+            "--out".into(),
+            out.clone().into(),
+        ],
+        vec![
+            "batch".into(),
+            tiny().into(),
+            "--out".into(),
+            out.clone().into(),
+        ],
+        vec![
+            "sweep".into(),
+            sweep.into(),
+            "--out".into(),
+            out.clone().into(),
+        ],
+    ];
+    let results: Vec<Output> = commands
+        .iter()
+        .map(|args| qualnav().args(args).output().unwrap())
+        .collect();
+    make_writable(&out);
+    for (args, result) in commands.iter().zip(&results) {
+        let e = stderr(result);
+        assert!(!result.status.success(), "{args:?} succeeded");
+        assert!(
+            e.contains("--out") && e.contains("cannot create files in it"),
+            "{args:?}: {e}"
+        );
+        assert!(
+            !e.contains("teach: segment") && !e.contains("worker"),
+            "{args:?} ran first: {e}"
+        );
+    }
+    assert_eq!(
+        std::fs::read_dir(&out).unwrap().count(),
+        0,
+        "nothing was written"
+    );
+}
+
 /// The files of a complete run of the tiny trial.
 const COMPLETE: [&str; 8] = [
     "decisions.csv",

@@ -1,8 +1,8 @@
 //! `qualnav sweep` end to end on the test room's tiny trial: planned, run in shards as a
 //! Slurm array task would (SLURM_ARRAY_TASK_ID), collected; the same sweep run locally
-//! with two workers gives the same runs.csv; a sweep killed with SIGKILL mid-way leaves
-//! no worker behind and nothing that looks finished, and the rerun completes it without
-//! recomputing a finished run. Needs an off-screen wgpu adapter.
+//! with two workers gives the same runs.csv; a sweep interrupted by Ctrl-C or SIGKILL at
+//! several moments leaves no worker behind and nothing that looks finished, and the rerun
+//! completes it without recomputing a finished run. Needs an off-screen wgpu adapter.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -185,11 +185,48 @@ fn workers_of(parent: u32) -> Vec<u32> {
     found
 }
 
+/// Every `runs/NNNNN` directory holds a complete run; temporaries are hidden names.
+fn only_complete_runs(out: &Path) {
+    for name in run_dirs(out) {
+        if name.starts_with('.') || name.ends_with(".error") {
+            continue;
+        }
+        let dir = out.join("runs").join(&name);
+        for file in ["result.json", "trial.json"] {
+            assert!(
+                dir.join(file).is_file(),
+                "{name} looks finished but lacks {file}"
+            );
+        }
+    }
+}
+
+fn temporaries(out: &Path) -> Vec<String> {
+    run_dirs(out)
+        .into_iter()
+        .filter(|n| n.contains(".qualnav-tmp."))
+        .collect()
+}
+
 #[test]
-fn a_sweep_killed_mid_way_resumes_without_recomputing_finished_runs() {
+fn a_sweep_interrupted_at_any_moment_resumes_without_recomputing_finished_runs() {
+    use std::os::unix::process::CommandExt;
     let tmp = tempfile::tempdir().unwrap();
     let sweep = sweep_file(tmp.path());
-    let out = tmp.path().join("killed");
+    // An uninterrupted sweep: the reference, and how long one run takes.
+    let whole = tmp.path().join("whole");
+    let started = Instant::now();
+    let mut uninterrupted = qualnav();
+    uninterrupted
+        .arg("sweep")
+        .arg(&sweep)
+        .arg("--out")
+        .arg(&whole)
+        .args(["--jobs", "1"]);
+    ok(uninterrupted);
+    let one_run = started.elapsed() / 4;
+
+    let out = tmp.path().join("interrupted");
     let start = || {
         qualnav()
             .arg("sweep")
@@ -199,58 +236,80 @@ fn a_sweep_killed_mid_way_resumes_without_recomputing_finished_runs() {
             .args(["--jobs", "1"])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
+            // Its own process group, so that SIGINT reaches the sweep and its worker as
+            // Ctrl-C in a terminal does.
+            .process_group(0)
             .spawn()
             .unwrap()
     };
-    let mut sweeping = start();
-    // Wait for the first run to finish, then kill the sweep while the second runs.
-    let deadline = Instant::now() + Duration::from_secs(600);
-    while run_dirs(&out).iter().all(|n| n != "00000") {
-        assert!(Instant::now() < deadline, "no run finished in 10 minutes");
-        assert!(
-            sweeping.try_wait().unwrap().is_none(),
-            "the sweep ended early"
-        );
-        std::thread::sleep(Duration::from_millis(100));
+    // Early in a run, mid-run, near its end (the final write), between runs; by Ctrl-C
+    // (SIGINT to the group) and by SIGKILL of the sweep alone.
+    let moments = [0.2, 0.5, 0.8, 0.95, 1.0, 1.2];
+    let signals = [libc::SIGKILL, libc::SIGINT];
+    let mut finished_before: Vec<(PathBuf, SystemTime)> = Vec::new();
+    let mut cut_mid_sweep = 0;
+    for (k, fraction) in moments.iter().enumerate() {
+        let signal = signals[k % 2];
+        let mut sweeping = start();
+        std::thread::sleep(one_run.mul_f64(*fraction));
+        let workers = workers_of(sweeping.id());
+        let target = if signal == libc::SIGINT {
+            -(sweeping.id() as libc::pid_t)
+        } else {
+            sweeping.id() as libc::pid_t
+        };
+        // SAFETY: kill(2) on our own child (or its process group); not yet reaped.
+        unsafe { libc::kill(target, signal) };
+        let status = sweeping.wait().unwrap();
+        if !status.success()
+            && run_dirs(&out)
+                .iter()
+                .filter(|n| !n.starts_with('.'))
+                .count()
+                < 4
+        {
+            cut_mid_sweep += 1;
+        }
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while workers.iter().any(|&w| alive(w)) {
+            assert!(
+                Instant::now() < deadline,
+                "workers {workers:?} outlived the sweep"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        only_complete_runs(&out);
+        if signal == libc::SIGINT && !status.success() {
+            assert_eq!(status.code(), Some(130), "Ctrl-C exits with 130");
+            assert_eq!(
+                temporaries(&out),
+                Vec::<String>::new(),
+                "Ctrl-C left temporaries"
+            );
+        }
+        for (path, time) in &finished_before {
+            assert_eq!(&modified(path), time, "{} was run again", path.display());
+        }
+        finished_before = run_dirs(&out)
+            .into_iter()
+            .filter(|n| !n.starts_with('.'))
+            .map(|n| {
+                let p = out.join("runs").join(n).join("result.json");
+                let t = modified(&p);
+                (p, t)
+            })
+            .collect();
     }
-    std::thread::sleep(Duration::from_millis(500));
-    let workers = workers_of(sweeping.id());
-    // SAFETY: kill(2) on our own child's pid; it is not reaped until `wait`.
-    assert_eq!(
-        unsafe { libc::kill(sweeping.id() as libc::pid_t, libc::SIGKILL) },
-        0
+    assert!(
+        cut_mid_sweep >= 4,
+        "only {cut_mid_sweep} of {} interruptions cut the sweep short",
+        moments.len()
     );
-    sweeping.wait().unwrap();
-    // The worker dies with the sweep (it would otherwise race the rerun).
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while workers.iter().any(|&w| alive(w)) {
-        assert!(
-            Instant::now() < deadline,
-            "workers {workers:?} outlived the sweep"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    // Nothing but finished runs looks finished: run directories hold a result each.
-    let finished: Vec<String> = run_dirs(&out)
-        .into_iter()
-        .filter(|n| !n.starts_with('.'))
-        .collect();
-    assert!(!finished.is_empty() && finished.len() < 4, "{finished:?}");
-    for name in &finished {
-        assert!(
-            out.join("runs").join(name).join("result.json").is_file(),
-            "{name}"
-        );
-    }
-    let first_result = out.join("runs/00000/result.json");
-    let before = modified(&first_result);
 
     assert!(start().wait().unwrap().success());
-    assert_eq!(
-        modified(&first_result),
-        before,
-        "a finished run was run again"
-    );
+    for (path, time) in &finished_before {
+        assert_eq!(&modified(path), time, "{} was run again", path.display());
+    }
     assert_eq!(
         run_dirs(&out),
         ["00000", "00001", "00002", "00003"],
@@ -258,16 +317,7 @@ fn a_sweep_killed_mid_way_resumes_without_recomputing_finished_runs() {
     );
     let log = std::fs::read_to_string(out.join("logs/00003.log")).unwrap();
     assert!(log.contains("run 3 (lateral_m=0.1, seed 4)"), "{log}");
-
-    // The interrupted-and-resumed sweep gives what an uninterrupted one does.
-    let whole = tmp.path().join("whole");
-    let mut uninterrupted = qualnav();
-    uninterrupted
-        .arg("sweep")
-        .arg(&sweep)
-        .arg("--out")
-        .arg(&whole);
-    ok(uninterrupted);
+    // The interrupted-and-resumed sweep gives what the uninterrupted one did.
     assert_eq!(runs_without_wall(&out), runs_without_wall(&whole));
 }
 
