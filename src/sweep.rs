@@ -391,10 +391,9 @@ fn local(sweep: &Path, out: &Path, flags: &PlanFlags, jobs: usize) -> anyhow::Re
         .collect();
     let jobs = jobs.min(todo.len()).max(1);
     note!(
-        "sweep {}: {n} runs ({} cells × {} seeds); {} finished before, {} to run with {jobs} worker(s); logs in {}",
+        "sweep {}: {n} runs ({}); {} finished before, {} to run with {jobs} worker(s); logs in {}",
         plan.name,
-        plan.cells(),
-        plan.seeds,
+        plan.shape(),
         n - todo.len(),
         todo.len(),
         out.join("logs").display()

@@ -304,6 +304,22 @@ impl Plan {
             .collect()
     }
 
+    /// "9 cells × 2 seeds", in words.
+    pub fn shape(&self) -> String {
+        let plural = |n: usize, word: &str| {
+            if n == 1 {
+                format!("1 {word}")
+            } else {
+                format!("{n} {word}s")
+            }
+        };
+        format!(
+            "{} × {}",
+            plural(self.cells(), "cell"),
+            plural(self.seeds as usize, "seed")
+        )
+    }
+
     /// Number of cells planned.
     pub fn cells(&self) -> usize {
         self.runs.last().map_or(0, |r| r.cell + 1)

@@ -204,33 +204,36 @@ fn headline(c: &Collected, cells: &[CellStats]) -> String {
         .filter(|s| !s.records.is_empty())
         .map(|s| (s, s.finished() as f64 / s.records.len() as f64))
         .collect();
-    let best = rated
-        .iter()
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .expect("n > 0");
-    let worst = rated
-        .iter()
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .expect("n > 0");
+    let best = rated.iter().map(|r| r.1).fold(f64::NEG_INFINITY, f64::max);
+    let worst = rated.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
     let mut text = format!(
         "{k} of {n} runs finished the route ({}, 95 % interval {}); ",
         percent(k, n),
         interval(k, n)
     );
-    if best.1 == worst.1 {
+    // The cells at an extreme: the first one named, the others counted.
+    let at = |rate: f64| {
+        let cells: Vec<&CellStats> = rated.iter().filter(|r| r.1 == rate).map(|r| r.0).collect();
+        let first = c.plan.cell_labels(cells[0].run).join(", ");
+        match cells.len() {
+            1 => format!("at ({first})"),
+            more => format!("in {more} of {} cells, the first ({first})", rated.len()),
+        }
+    };
+    if best == worst {
         let _ = write!(
             text,
             "every cell had the same success rate, {:.0} %.",
-            100.0 * best.1
+            100.0 * best
         );
     } else {
         let _ = write!(
             text,
-            "the success rate ranges from {:.0} % at ({}) to {:.0} % at ({}).",
-            100.0 * worst.1,
-            c.plan.cell_labels(worst.0.run).join(", "),
-            100.0 * best.1,
-            c.plan.cell_labels(best.0.run).join(", "),
+            "the success rate is {:.0} % {} and {:.0} % {}.",
+            100.0 * best,
+            at(best),
+            100.0 * worst,
+            at(worst),
         );
     }
     let finished = records.iter().filter(|r| r.finished());
@@ -273,9 +276,8 @@ pub fn summary_md(c: &Collected, dir: &Path, plots: &[(String, PathBuf)]) -> Str
     );
     let _ = writeln!(
         s,
-        "- {} cells × {} seeds = {} runs: {} with a result, {} failed with an error, {} not run.",
-        p.cells(),
-        p.seeds,
+        "- {} = {} runs: {} with a result, {} failed with an error, {} not run.",
+        p.shape(),
         p.runs.len(),
         records.len(),
         failed.len(),
