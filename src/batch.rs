@@ -11,7 +11,10 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use clap::Args as ClapArgs;
 use qualnav_experiments::report::{self, SeedRuns, SummaryRow};
-use qualnav_experiments::{Progress, QUICK_LENGTH_M, TrialSpec, discover, run_trial};
+use qualnav_experiments::{
+    NoObserver, Progress, QUICK_LENGTH_M, TrialSpec, discover, run_trial_in_scene,
+};
+use qualnav_scenes::Scene;
 
 /// What `--help` says about Rerun recordings (with the `rerun` feature).
 #[cfg(feature = "rerun")]
@@ -195,18 +198,17 @@ impl Reporter {
 
 /// Loads every trial file and its world, and checks that `out` can take the results,
 /// before any trial runs: a typo in the last of ten files is reported in a second, not
-/// after an hour of simulation. Reports every bad file, not only the first.
-fn load_all(paths: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TrialSpec>> {
+/// after an hour of simulation. Reports every bad file, not only the first. The worlds
+/// loaded here are the ones the trials run in.
+fn load_all(paths: &[PathBuf], out: &Path) -> anyhow::Result<Vec<(TrialSpec, Scene)>> {
     let mut specs = Vec::new();
     let mut problems = Vec::new();
     for p in paths {
         match TrialSpec::load(p) {
-            Ok(spec) => {
-                if let Err(e) = qualnav_scenes::Scene::load(spec.scene_path()) {
-                    problems.push(format!("trial file {}: world: {e}", p.display()));
-                }
-                specs.push(spec);
-            }
+            Ok(spec) => match Scene::load(spec.scene_path()) {
+                Ok(scene) => specs.push((spec, scene)),
+                Err(e) => problems.push(format!("trial file {}: world: {e}", p.display())),
+            },
             Err(e) => problems.push(format!("trial file {}: {e}", p.display())),
         }
     }
@@ -222,7 +224,7 @@ fn load_all(paths: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TrialSpec>> {
             many.join("\n  ")
         ),
     }
-    let mut names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
+    let mut names: Vec<&str> = specs.iter().map(|(s, _)| s.name.as_str()).collect();
     names.sort();
     if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
         bail!(
@@ -235,6 +237,7 @@ fn load_all(paths: &[PathBuf], out: &Path) -> anyhow::Result<Vec<TrialSpec>> {
 
 fn run_one_trial(
     spec: &TrialSpec,
+    scene: &Scene,
     label: String,
     out: &Path,
     quick: bool,
@@ -256,11 +259,19 @@ fn run_one_trial(
     let staged = StagedDir::begin(&dir).with_context(|| format!("preparing {}", dir.display()))?;
     let context = || format!("trial {} ({})", spec.name, spec.file.display());
     let (result, recording) = if rerun.wanted() {
-        record_trial(&spec, quick, staged.path(), rerun, &mut |p| {
+        record_trial(&spec, scene, quick, staged.path(), rerun, &mut |p| {
             reporter.report(p)
         })?
     } else {
-        let result = run_trial(&spec, quick, &mut |p| reporter.report(p)).with_context(context)?;
+        let result = run_trial_in_scene(
+            &spec,
+            scene,
+            quick,
+            &mut |p| reporter.report(p),
+            &mut NoObserver,
+            Instant::now(),
+        )
+        .with_context(context)?;
         (result, None)
     };
     // The trial's summary links the recording: by name inside its directory.
@@ -311,6 +322,7 @@ fn run_one_trial(
 #[cfg(feature = "rerun")]
 fn record_trial(
     spec: &TrialSpec,
+    scene: &Scene,
     quick: bool,
     dir: &Path,
     plan: &RerunPlan,
@@ -338,7 +350,7 @@ fn record_trial(
                 .unwrap_or_default()
         )
     })?;
-    let result = qualnav_experiments::run_trial_observed(spec, quick, progress, &mut recorder)
+    let result = run_trial_in_scene(spec, scene, quick, progress, &mut recorder, Instant::now())
         .with_context(|| format!("trial {} ({})", spec.name, spec.file.display()))?;
     let written = recorder.finish(&result).with_context(|| {
         format!(
@@ -354,6 +366,7 @@ fn record_trial(
 #[cfg(not(feature = "rerun"))]
 fn record_trial(
     _spec: &TrialSpec,
+    _scene: &Scene,
     _quick: bool,
     _dir: &Path,
     _plan: &RerunPlan,
@@ -392,7 +405,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let runs: Vec<(usize, TrialSpec)> = specs
         .iter()
         .enumerate()
-        .flat_map(|(i, spec)| {
+        .flat_map(|(i, (spec, _))| {
             (0..args.seeds as u64).map(move |k| {
                 let mut run = spec.clone();
                 if args.seeds > 1 {
@@ -407,14 +420,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let n = runs.len();
     let mut results = Vec::new();
     let mut failed = Vec::new();
-    for (i, (_, spec)) in runs.iter().enumerate() {
+    for (i, (trial, spec)) in runs.iter().enumerate() {
         let label = format!("[{}/{n}] {}", i + 1, spec.name);
         note!(
             "{label}: {} m, scene {}",
             format_len(spec, args.quick),
             spec.scene_path().display()
         );
-        match run_one_trial(spec, label, &args.out, args.quick, &plan) {
+        match run_one_trial(spec, &specs[*trial].1, label, &args.out, args.quick, &plan) {
             Ok(r) => results.push(Ok(r)),
             Err(e) => {
                 note!("error: {e:#}");
@@ -448,7 +461,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let groups: Vec<SeedRuns> = specs
             .iter()
             .enumerate()
-            .map(|(i, spec)| SeedRuns {
+            .map(|(i, (spec, _))| SeedRuns {
                 name: spec.name.clone(),
                 paper: spec.paper.clone(),
                 runs: runs
@@ -492,7 +505,7 @@ fn format_len(spec: &TrialSpec, quick: bool) -> String {
 
 pub fn run_single(args: RunArgs) -> anyhow::Result<()> {
     interrupt::remove_temporaries_on_signal();
-    let spec = load_all(std::slice::from_ref(&args.trial), &args.out)?
+    let (spec, scene) = load_all(std::slice::from_ref(&args.trial), &args.out)?
         .pop()
         .expect("one trial file gives one trial");
     let label = spec.name.clone();
@@ -505,5 +518,5 @@ pub fn run_single(args: RunArgs) -> anyhow::Result<()> {
     };
     #[cfg(not(feature = "rerun"))]
     let plan = RerunPlan::default();
-    run_one_trial(&spec, label, &args.out, args.quick, &plan).map(|_| ())
+    run_one_trial(&spec, &scene, label, &args.out, args.quick, &plan).map(|_| ())
 }

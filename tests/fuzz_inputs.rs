@@ -8,13 +8,13 @@
 //! inside the file; whatever is accepted holds only finite numbers of a size the
 //! simulator can draw, and a route that loads encodes back to the same route.
 
+mod common;
 mod fuzz;
 
 use std::path::{Path, PathBuf};
 
 use fuzz::mutate::{Choices, mutated, seed_files};
-use qualnav::klt::Point;
-use qualnav::route::{Route, RouteSettings, Segment, StoredFeature};
+use qualnav::route::Route;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -94,38 +94,14 @@ fn trial_files_never_panic_and_accept_only_drawable_numbers() {
     });
 }
 
-/// A small valid route: two segments of three features.
-fn sample_route() -> Route {
-    let feature = |i: u32| StoredFeature {
-        patch: (0..625).map(|p| ((p * 7 + i * 31) % 256) as u8).collect(),
-        first: Point::new(40.0 + i as f32 * 20.0, 60.0),
-        milestone: Point::new(42.0 + i as f32 * 21.0, 61.5),
-    };
-    let segment = |k: u64| Segment {
-        first_frame: k * 12,
-        milestone_frame: k * 12 + 11,
-        first_time_s: k as f64 * 0.8,
-        milestone_time_s: k as f64 * 0.8 + 0.73,
-        features: (0..3).map(feature).collect(),
-    };
-    Route {
-        settings: RouteSettings {
-            image_width: 320,
-            image_height: 240,
-            segment_duration_s: 0.8,
-            patch_size: 25,
-            max_features: 50,
-        },
-        segments: (0..2).map(segment).collect(),
-    }
-}
-
 /// The route file's header length (magic, version, reserved, length, CRC).
 const HEADER_LEN: usize = 24;
 
 #[test]
 fn route_bytes_never_panic_and_what_loads_round_trips() {
-    let valid = sample_route().to_bytes().expect("sample route encodes");
+    let valid = common::sample_route(2)
+        .to_bytes()
+        .expect("sample route encodes");
     bolero::check!().for_each(|bytes: &[u8]| {
         let mut c = Choices::new(bytes);
         let mut file = valid.clone();

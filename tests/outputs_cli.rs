@@ -3,6 +3,8 @@
 //! numbers, and runs killed half-way. Every case gives a clear error (or the documented
 //! behaviour) and leaves nothing half-written. Needs an off-screen wgpu adapter.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -105,33 +107,10 @@ fn non_finite_and_negative_numbers_get_a_clear_error() {
     assert!(names(dir.path()).is_empty());
 }
 
+/// A route long enough that `route inspect` prints more than a pipe holds.
 fn sample_route(dir: &Path) -> PathBuf {
-    use qualnav::klt::Point;
-    use qualnav::route::{Route, RouteSettings, Segment, StoredFeature};
-    let feature = StoredFeature {
-        patch: vec![128; 625],
-        first: Point::new(100.0, 80.0),
-        milestone: Point::new(104.0, 82.0),
-    };
-    let segment = |k: u64| Segment {
-        first_frame: 12 * k,
-        milestone_frame: 12 * k + 11,
-        first_time_s: 0.8 * k as f64,
-        milestone_time_s: 0.8 * k as f64 + 0.73,
-        features: vec![feature.clone(); 3],
-    };
-    let route = Route {
-        settings: RouteSettings {
-            image_width: 320,
-            image_height: 240,
-            segment_duration_s: 0.8,
-            patch_size: 25,
-            max_features: 50,
-        },
-        segments: (0..200).map(segment).collect(),
-    };
     let path = dir.join("r.route");
-    std::fs::write(&path, route.to_bytes().unwrap()).unwrap();
+    std::fs::write(&path, common::sample_route(200).to_bytes().unwrap()).unwrap();
     path
 }
 

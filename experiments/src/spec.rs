@@ -361,12 +361,7 @@ impl TrialSpec {
                 ))
             }
         };
-        if self.name.is_empty()
-            || !self
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-        {
+        if !is_directory_name(&self.name) {
             return Err(invalid(
                 "name",
                 format!(
@@ -553,6 +548,14 @@ impl TrialSpec {
         }
         Ok(())
     }
+}
+
+/// Whether `name` can name a results directory: letters, digits, '-' and '_' only.
+pub(crate) fn is_directory_name(name: &str) -> bool {
+    !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
 }
 
 /// The field a navigator configuration error is about: its messages begin with the

@@ -164,11 +164,7 @@ impl SweepFile {
         } else {
             raw.name
         };
-        if name.is_empty()
-            || !name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-        {
+        if !crate::spec::is_directory_name(&name) {
             return Err(error(
                 "name",
                 format!("expected letters, digits, '-' or '_', got {name:?}"),

@@ -12,11 +12,11 @@
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
-use qualnav_scenes::Scene;
+use qualnav_scenes::{Scene, SceneError};
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use super::file::{SweepFile, value_label};
+use super::file::{Axis, AxisPoint, SweepFile, value_label};
 use super::{SweepError, overrides};
 use crate::spec::TrialSpec;
 
@@ -134,15 +134,7 @@ impl Plan {
                 .axes
                 .iter()
                 .zip(point)
-                .flat_map(|(axis, &p)| {
-                    axis.fields
-                        .iter()
-                        .zip(&axis.points[p].values)
-                        .map(|(field, value)| Setting {
-                            field: field.clone(),
-                            value: value.clone(),
-                        })
-                })
+                .flat_map(|(axis, &p)| point_settings(axis, &axis.points[p]))
                 .collect();
             for k in 0..u64::from(seeds) {
                 plan.runs.push(PlannedRun {
@@ -162,22 +154,20 @@ impl Plan {
     fn check_points(&self, sweep: &SweepFile, dir: &Path) -> Result<(), SweepError> {
         for axis in &sweep.axes {
             for point in &axis.points {
-                let settings: Vec<Setting> = axis
-                    .fields
-                    .iter()
-                    .zip(&point.values)
-                    .map(|(f, v)| Setting {
-                        field: f.clone(),
-                        value: v.clone(),
-                    })
-                    .collect();
-                self.build(dir, &settings, None)
-                    .map_err(|message| SweepError::File {
-                        file: sweep.file.clone(),
-                        line: axis.line,
-                        field: axis.fields.join(", "),
-                        message: format!("value {}: {message}", point.label),
-                    })?;
+                let settings = point_settings(axis, point);
+                // Only what the point changes needs parsing again: the base trial and
+                // world were checked by `make`.
+                let checked = if scene_settings(&settings).is_empty() {
+                    self.trial(dir, &settings, None).map(drop)
+                } else {
+                    self.world(dir, &settings).map(drop)
+                };
+                checked.map_err(|message| SweepError::File {
+                    file: sweep.file.clone(),
+                    line: axis.line,
+                    field: axis.fields.join(", "),
+                    message: format!("value {}: {message}", point.label),
+                })?;
             }
         }
         Ok(())
@@ -190,7 +180,15 @@ impl Plan {
         for run in self.runs.iter().filter(|r| r.seed == self.runs[0].seed) {
             let world_key = format!("{:?}", scene_settings(&run.settings));
             let check_world = !worlds.contains(&world_key);
-            self.build_checked(dir, &run.settings, check_world)
+            self.trial(dir, &run.settings, None)
+                .map(drop)
+                .and_then(|()| {
+                    if check_world {
+                        self.world(dir, &run.settings).map(drop)
+                    } else {
+                        Ok(())
+                    }
+                })
                 .map_err(|message| {
                     let labels = self.cell_labels(run).join(", ");
                     let axis = sweep
@@ -207,14 +205,6 @@ impl Plan {
             worlds.insert(world_key);
         }
         Ok(())
-    }
-
-    fn build_checked(&self, dir: &Path, settings: &[Setting], world: bool) -> Result<(), String> {
-        if world {
-            self.build(dir, settings, None).map(|_| ())
-        } else {
-            self.trial(dir, settings, None).map(|_| ())
-        }
     }
 
     /// The run's trial (seeded) and world.
@@ -237,22 +227,27 @@ impl Plan {
         settings: &[Setting],
         seed: Option<u64>,
     ) -> Result<(TrialSpec, Scene), String> {
-        let spec = self.trial(dir, settings, seed)?;
+        Ok((self.trial(dir, settings, seed)?, self.world(dir, settings)?))
+    }
+
+    /// The world with the settings under `scene.` applied.
+    fn world(&self, dir: &Path, settings: &[Setting]) -> Result<Scene, String> {
         let scene_path = dir.join(&self.scene_file);
-        let world = scene_settings(settings);
-        let scene = if world.is_empty() {
-            Scene::parse(&self.scene_text, &scene_path, parent(&scene_path))
+        let fields = scene_settings(settings);
+        let text = if fields.is_empty() {
+            std::borrow::Cow::Borrowed(self.scene_text.as_str())
         } else {
-            let text = edited(&self.scene_text, &world, "world file")?;
-            Scene::parse(&text, &scene_path, parent(&scene_path))
-        }
-        .map_err(|e| {
-            format!(
-                "the world would be refused: {}",
-                strip_location(&e.to_string())
-            )
-        })?;
-        Ok((spec, scene))
+            std::borrow::Cow::Owned(edited(&self.scene_text, &fields, "world file")?)
+        };
+        // The error's line is of the edited text, which no one has seen: name the field.
+        Scene::parse(&text, &scene_path, parent(&scene_path)).map_err(|e| match e {
+            SceneError::Parse { field, message, .. }
+            | SceneError::Invalid { field, message, .. }
+            | SceneError::Asset { field, message, .. } => {
+                format!("the world would be refused: field `{field}`: {message}")
+            }
+            other => format!("the world would be refused: {other}"),
+        })
     }
 
     fn trial(
@@ -438,6 +433,18 @@ fn cells(sweep: &SweepFile) -> Vec<Vec<usize>> {
         .collect()
 }
 
+/// What one axis point sets: each of the axis's fields to its value.
+fn point_settings(axis: &Axis, point: &AxisPoint) -> Vec<Setting> {
+    axis.fields
+        .iter()
+        .zip(&point.values)
+        .map(|(field, value)| Setting {
+            field: field.clone(),
+            value: value.clone(),
+        })
+        .collect()
+}
+
 /// The settings for the world file, without their `scene.` prefix.
 fn scene_settings(settings: &[Setting]) -> Vec<(&str, toml::Value)> {
     settings
@@ -459,23 +466,6 @@ fn edited(text: &str, fields: &[(&str, toml::Value)], what: &str) -> Result<Stri
             .map_err(|m| format!("in the {what}: {m}"))?;
     }
     toml::to_string(&doc).map_err(|e| format!("the edited {what} cannot be written: {e}"))
-}
-
-/// An error's text without its `file:line:` prefix: the line is of the edited text,
-/// which no one has seen.
-fn strip_location(message: &str) -> String {
-    let bytes = message.as_bytes();
-    for (i, _) in message.match_indices(':') {
-        let digits = bytes[i + 1..]
-            .iter()
-            .take_while(|b| b.is_ascii_digit())
-            .count();
-        let after = i + 1 + digits;
-        if digits > 0 && message[after..].starts_with(": ") {
-            return message[after + 2..].to_string();
-        }
-    }
-    message.to_string()
 }
 
 fn read(path: &Path) -> Result<String, SweepError> {
@@ -550,15 +540,6 @@ pub fn setting_label(s: &Setting) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn locations_of_the_edited_text_are_dropped() {
-        assert_eq!(
-            strip_location("/a/b.toml:5962: lighting.clouds.cover: must be in 0..=1, got 2"),
-            "lighting.clouds.cover: must be in 0..=1, got 2"
-        );
-        assert_eq!(strip_location("no location: here"), "no location: here");
-    }
 
     #[test]
     fn relative_paths_climb_out_of_the_sweep_directory() {
