@@ -43,8 +43,9 @@ pub struct PathMetrics {
     pub final_to_taught_end_m: f64,
     /// Share of the replayed distance with error below 0.2 m (0–1; the paper's "80 %").
     pub share_below_0_2_m: f64,
-    /// How far along the taught path the replay got: the arc length of the point of the
-    /// taught path nearest to the replay's end, over the taught length (0–1).
+    /// How far along the taught path the replay got, over the taught length (0–1): the
+    /// arc length of the replay's end, followed along the path from its start (see
+    /// [`Polyline::follow`]), so that the end of a loop is not taken for its start.
     pub progress: f64,
 }
 
@@ -87,6 +88,22 @@ impl Polyline {
 
     /// Distance from `p` to the polyline and the arc length of the nearest point.
     pub fn nearest(&self, p: [f64; 2]) -> (f64, f64) {
+        self.nearest_within(p, f64::NEG_INFINITY, f64::INFINITY)
+    }
+
+    /// The arc length along the polyline of `p`, a point that moved `step_m` since it was
+    /// at `from_arc_m`: its nearest point among the pieces within [`FOLLOW_BACK_M`]
+    /// behind and `step_m` + [`FOLLOW_AHEAD_M`] ahead. A path that passes near itself
+    /// (a loop's end beside its start, a street driven there and back) has two nearest
+    /// places; following picks the one the replay can have reached.
+    pub fn follow(&self, p: [f64; 2], from_arc_m: f64, step_m: f64) -> f64 {
+        let lo = from_arc_m - FOLLOW_BACK_M;
+        let hi = from_arc_m + step_m + FOLLOW_AHEAD_M;
+        self.nearest_within(p, lo, hi).1
+    }
+
+    /// As [`Polyline::nearest`], over the pieces that overlap arc lengths `lo_m..=hi_m`.
+    fn nearest_within(&self, p: [f64; 2], lo_m: f64, hi_m: f64) -> (f64, f64) {
         match self.points.len() {
             0 => (f64::INFINITY, 0.0),
             1 => (
@@ -94,8 +111,11 @@ impl Polyline {
                 0.0,
             ),
             _ => {
-                let mut best = (f64::INFINITY, 0.0);
+                let mut best = (f64::INFINITY, lo_m.max(0.0).min(self.length_m()));
                 for i in 0..self.points.len() - 1 {
+                    if self.arc_m[i + 1] < lo_m || self.arc_m[i] > hi_m {
+                        continue;
+                    }
                     let (d, t) = point_segment(p, self.points[i], self.points[i + 1]);
                     if d < best.0 {
                         best = (d, self.arc_m[i] + t * (self.arc_m[i + 1] - self.arc_m[i]));
@@ -106,6 +126,13 @@ impl Polyline {
         }
     }
 }
+
+/// How far behind its last place along the path [`Polyline::follow`] looks, metres
+/// (a robot that turns back or slips).
+const FOLLOW_BACK_M: f64 = 1.0;
+/// How much further than it moved [`Polyline::follow`] looks ahead, metres: the replay's
+/// place along the path moves faster than the robot where it cuts a bend.
+const FOLLOW_AHEAD_M: f64 = 2.0;
 
 /// Thins a trajectory to samples at least `spacing_m` apart (plus the last one), so
 /// polylines stay small on long trials and standing still adds no samples.
@@ -137,10 +164,13 @@ pub fn path_metrics(
     let mut weighted = 0.0;
     let mut prev: Option<(PoseSample, f64)> = None;
     let mut max_error: f64 = 0.0;
+    // The replay's place along the path, followed from the path's start.
+    let mut arc_m = 0.0;
     for s in replayed {
         let (e, _) = path.nearest([s.x_m, s.y_m]);
         if let Some((p, pe)) = prev {
             let step = (s.x_m - p.x_m).hypot(s.y_m - p.y_m);
+            arc_m = path.follow([s.x_m, s.y_m], arc_m, step);
             distance += step;
             // The share below 0.2 m is over distance travelled (each step counts with
             // the mean of its two ends' errors).
@@ -155,10 +185,14 @@ pub fn path_metrics(
             distance_m: distance,
             error_m: e,
         });
+        if prev.is_none() {
+            arc_m = path.follow([s.x_m, s.y_m], 0.0, 0.0);
+        }
         prev = Some((*s, e));
     }
     let last = replayed.last();
-    let (final_error, final_arc) = last.map_or((f64::NAN, 0.0), |s| path.nearest([s.x_m, s.y_m]));
+    let final_error = last.map_or(f64::NAN, |s| path.nearest([s.x_m, s.y_m]).0);
+    let final_arc = arc_m;
     let final_to_end = match (last, taught.last()) {
         (Some(a), Some(b)) => (a.x_m - b.x_m).hypot(a.y_m - b.y_m),
         _ => f64::NAN,
@@ -235,6 +269,47 @@ mod tests {
         // 4 m below, the 0.5 m sideways jump (mean error 0.25) and the last 1 m above.
         let total = 4.0 + 0.5 + 1.0;
         assert!((m.share_below_0_2_m - 4.0 / total).abs() < 1e-9, "{m:?}");
+    }
+
+    #[test]
+    fn progress_around_a_loop_is_not_mistaken_for_its_start() {
+        // A closed 4 m square loop taught counter-clockwise from (0, 0): its end is its
+        // start. A replay 5 cm right and 2 cm up of it ends nearer the loop's first side
+        // than its last, yet went all the way round; one cut after the first side went a
+        // quarter of the way.
+        let corners = [[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0], [0.0, 0.0]];
+        let mut taught = Vec::new();
+        for w in corners.windows(2) {
+            for k in 0..40 {
+                let t = k as f64 / 40.0;
+                taught.push(PoseSample {
+                    time_s: taught.len() as f64,
+                    x_m: w[0][0] + t * (w[1][0] - w[0][0]),
+                    y_m: w[0][1] + t * (w[1][1] - w[0][1]),
+                    z_m: 0.0,
+                    yaw_deg: 0.0,
+                });
+            }
+        }
+        taught.push(PoseSample {
+            time_s: 160.0,
+            x_m: 0.0,
+            y_m: 0.0,
+            z_m: 0.0,
+            yaw_deg: 0.0,
+        });
+        let shifted: Vec<PoseSample> = taught
+            .iter()
+            .map(|s| PoseSample {
+                x_m: s.x_m + 0.05,
+                y_m: s.y_m + 0.02,
+                ..*s
+            })
+            .collect();
+        let (m, _) = path_metrics(&taught, &shifted);
+        assert!(m.progress > 0.99, "progress {}", m.progress);
+        let (m, _) = path_metrics(&taught, &shifted[..41]);
+        assert!((m.progress - 0.25).abs() < 0.01, "progress {}", m.progress);
     }
 
     #[test]
