@@ -344,8 +344,7 @@ fn spawn_worker(dir: &Path, index: usize) -> anyhow::Result<Worker> {
     let log_path = logs.join(format!("{index:05}.log"));
     let log = std::fs::File::create(&log_path)
         .with_context(|| format!("creating {}", log_path.display()))?;
-    let exe = std::env::current_exe().context("finding this qualnav's executable")?;
-    let mut command = Process::new(exe);
+    let mut command = Process::new(own_executable()?);
     command
         .args(["sweep", "run"])
         .arg(dir)
@@ -361,6 +360,21 @@ fn spawn_worker(dir: &Path, index: usize) -> anyhow::Result<Worker> {
         w.push(child.id());
     }
     Ok(Worker { index, child })
+}
+
+/// The executable every worker runs: this process's own. On Linux that is
+/// `/proc/self/exe`, which names the file this process was started from even after a
+/// rebuild replaced it at its path, so that a long sweep's later runs use the same
+/// build as its first (and do not fail while the new file is being written).
+fn own_executable() -> anyhow::Result<std::path::PathBuf> {
+    #[cfg(target_os = "linux")]
+    {
+        let proc_exe = Path::new("/proc/self/exe");
+        if proc_exe.exists() {
+            return Ok(proc_exe.to_path_buf());
+        }
+    }
+    std::env::current_exe().context("finding this qualnav's executable")
 }
 
 /// A worker must not outlive the sweep: after a `kill -9` of the sweep, an orphaned run
