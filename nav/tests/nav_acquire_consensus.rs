@@ -10,7 +10,7 @@
 //!
 //! Each test builds a one-segment route from a synthetic teaching image and replays a
 //! frame of the same texture shifted by a known amount, with fresh sensor noise. It
-//! checks that the default acquisition (consensus search off) finds too few features,
+//! checks that the acquisition without it (`acquire_scan_x_px = 0`) finds too few features,
 //! and that the consensus search finds enough — every one at its true place.
 
 use qualnav::drive::Frame;
@@ -150,10 +150,14 @@ fn acquire(route: &Route, image: GrayImage, shift: (i64, i64), config: ReplayCon
     }
 }
 
-/// The default: strict correlation at the predicted positions, then the ±8/16/24 px
-/// offsets (the consensus search is off by default).
+/// Without the consensus search: strict correlation at the predicted positions, then
+/// the ±8/16/24 px offsets.
 fn old_acquisition() -> ReplayConfig {
-    ReplayConfig::default()
+    ReplayConfig {
+        acquire_scan_x_px: 0,
+        acquire_neighbours: 0,
+        ..ReplayConfig::default()
+    }
 }
 
 /// The consensus search at its measured setting (see `acquire_scan_x_px`).

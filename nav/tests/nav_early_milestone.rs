@@ -66,6 +66,12 @@ fn run(
     frames: &[Frame],
     mut edit: impl FnMut(usize, usize, &mut GrayImage, &[qualnav::replay::FeatureDecision]),
 ) -> (Vec<MilestoneEvent>, ReplayState) {
+    // The frames were recorded at one speed: the replayer must not believe it slowed
+    // down for the final approach.
+    let config = ReplayConfig {
+        final_approach_speed_fraction: 1.0,
+        ..config
+    };
     let mut replayer = Replayer::new(route.clone(), config).unwrap();
     let mut milestones = Vec::new();
     let mut features = Vec::new();

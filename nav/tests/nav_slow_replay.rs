@@ -31,17 +31,41 @@ fn taught_milestone_z_m(route: &Route, k: usize) -> f64 {
 
 struct Run {
     end: ReplayEnd,
+    /// Where the body comes to rest along the corridor after the run, metres.
+    rest_z_m: f64,
     milestones: Vec<MilestoneEvent>,
     /// Body pose at every frame index.
     poses: Vec<Pose>,
 }
 
 fn replay(speed_mps: f64, start: Pose, seed: u64) -> Run {
+    replay_with(speed_mps, start, seed, f64::INFINITY, |_| {})
+}
+
+/// As [`replay`], for a body that speeds up and brakes at `forward_accel_mps2`, with
+/// `adjust` applied to the replay configuration.
+fn replay_with(
+    speed_mps: f64,
+    start: Pose,
+    seed: u64,
+    forward_accel_mps2: f64,
+    adjust: impl FnOnce(&mut ReplayConfig),
+) -> Run {
     let scene = Scene::default();
     let route = route();
+    let mut config = ReplayConfig {
+        control: ControlConfig {
+            forward_speed_mps: speed_mps,
+            ..ControlConfig::default()
+        },
+        ..ReplayConfig::default()
+    };
+    adjust(&mut config);
     let taught_length_m = taught_milestone_z_m(route, route.segments.len() - 1);
-    // Enough frames to cover the route at this speed, and half again.
-    let max_frames = (1.5 * taught_length_m / speed_mps * FPS).ceil() as u64;
+    // Enough frames to cover the route at this speed, and half again, plus the final
+    // approach at its reduced speed.
+    let approach_s = config.final_approach_s / config.final_approach_speed_fraction;
+    let max_frames = ((1.5 * taught_length_m / speed_mps + approach_s) * FPS).ceil() as u64;
     let body = RefCell::new(Body::new(
         &scene,
         start,
@@ -51,13 +75,7 @@ fn replay(speed_mps: f64, start: Pose, seed: u64) -> Run {
             seed,
         },
     ));
-    let config = ReplayConfig {
-        control: ControlConfig {
-            forward_speed_mps: speed_mps,
-            ..ControlConfig::default()
-        },
-        ..ReplayConfig::default()
-    };
+    body.borrow_mut().forward_accel_mps2 = forward_accel_mps2;
     let mut replayer = Replayer::new(route.clone(), config).unwrap();
     let mut milestones = Vec::new();
     let mut poses = Vec::new();
@@ -74,8 +92,15 @@ fn replay(speed_mps: f64, start: Pose, seed: u64) -> Run {
         },
     )
     .unwrap();
+    let body = body.into_inner();
+    let braking_m = if forward_accel_mps2.is_finite() {
+        body.forward_mps_now.powi(2) / (2.0 * forward_accel_mps2)
+    } else {
+        0.0
+    };
     Run {
         end: outcome.end,
+        rest_z_m: body.pose.z_m + braking_m,
         milestones,
         poses,
     }
@@ -159,4 +184,30 @@ fn slow_replay_from_an_offset_start_finishes() {
     };
     let run = replay(0.4 * SPEED_MPS, start, 23);
     assert_follows(&run, TOLERANCE_M, "0.4 v, offset start");
+}
+
+#[test]
+fn the_final_approach_brings_the_robot_to_rest_near_the_end_of_the_path() {
+    // The last milestone is seen only after the robot passed it (its error level must
+    // rise), and a base that brakes at the P3-AT's 0.3 m/s² then needs v²/2a to stop:
+    // 0.15 m at the paper's outdoor replay speed. Slowing down for the final approach
+    // cuts the braking distance by the square of the speed ratio.
+    let route = route();
+    let end_m = taught_milestone_z_m(route, route.segments.len() - 1);
+    let overshoot_m = |fraction: f64| {
+        let run = replay_with(0.4 * SPEED_MPS, ORIGIN, 24, 0.3, |c| {
+            c.taught_speed_mps = Some(SPEED_MPS);
+            c.final_approach_speed_fraction = fraction;
+        });
+        assert_follows(&run, TOLERANCE_M, &format!("final approach at {fraction}"));
+        run.rest_z_m - end_m
+    };
+    let full = overshoot_m(1.0);
+    let slowed = overshoot_m(0.25);
+    eprintln!("stopped past the end: {full:.3} m at full speed, {slowed:.3} m slowed");
+    assert!(
+        slowed.abs() < 0.5 * full.abs(),
+        "slowed {slowed:.3} m, full speed {full:.3} m"
+    );
+    assert!(slowed.abs() < 0.08, "stopped {slowed:.3} m past the end");
 }

@@ -100,9 +100,9 @@ pub struct ReplayConfig {
     /// consensus of their displacements (see `acquire_consensus_tolerance_px`). A start a
     /// few centimetres off the taught one moves near features by 10–40 px, past the reach
     /// of the 7×7 tracking window on fine texture. 0 turns the consensus search off.
-    /// Default 0 (off): the search rescues starts on fine texture, but a wider search
-    /// also finds more chance matches, and in scenes whose starts are found without it
-    /// it can do harm, so each trial turns it on (40 px covers the near features' motion).
+    /// Default 40 px, which covers the near features' motion after the paper's start
+    /// offsets; 0 switches the search off. A wider search also finds more chance
+    /// matches, which the consensus test (below) is there to reject.
     pub acquire_scan_x_px: u32,
     /// Vertical half-range of that search, pixels. Default 10 px.
     pub acquire_scan_y_px: u32,
@@ -126,9 +126,23 @@ pub struct ReplayConfig {
     /// image is the next one's first image), rather than by the median offset of all of
     /// them. After a lateral offset near ground features move by tens of pixels more
     /// than distant ones, so one offset for all can put half the features out of the
-    /// search's reach. 0 uses the median of all. Default 0; 5 is the setting meant to go
-    /// with the consensus search (`acquire_scan_x_px`).
+    /// search's reach. 0 uses the median of all. Default 5, the setting meant to go with
+    /// the consensus search (`acquire_scan_x_px`).
     pub acquire_neighbours: usize,
+    /// The final approach starts this long before the end of the path at the replay's
+    /// speed, seconds: at the segment that begins at least `final_approach_s` ×
+    /// `control.forward_speed_mps` of taught path before the end (the taught motion tells
+    /// the lengths; unknown, the approach is the last segment). The last milestone is
+    /// seen only once its error level has risen (so after the robot passed it), and the
+    /// base then needs its latency and braking distance to stop: at the paper's outdoor
+    /// 0.35 m/s that is about 0.3 m past the end of the path. Default 2 s, which covers
+    /// the braking from the replay's speed at the P3-AT's 0.3 m/s².
+    pub final_approach_s: f64,
+    /// In the final approach the robot drives at this fraction of its replay speed (its
+    /// turn rate unchanged), so that detecting the last milestone and stopping carry it
+    /// this fraction as far (braking: its square). 1 turns the final approach off.
+    /// Default 0.25.
+    pub final_approach_speed_fraction: f64,
 }
 
 impl Default for ReplayConfig {
@@ -151,11 +165,13 @@ impl Default for ReplayConfig {
             taught_segments: Vec::new(),
             min_segment_length_fraction: 0.8,
             max_motion_deviation_px: 6.0,
-            acquire_scan_x_px: 0,
+            acquire_scan_x_px: 40,
             acquire_scan_y_px: 10,
             acquire_consensus_min_ncc: 0.5,
             acquire_consensus_tolerance_px: 5.0,
-            acquire_neighbours: 0,
+            acquire_neighbours: 5,
+            final_approach_s: 2.0,
+            final_approach_speed_fraction: 0.25,
         }
     }
 }
@@ -232,6 +248,14 @@ impl ReplayConfig {
             self.min_segment_length_fraction,
         )?;
         non_negative("min_segment_fraction", self.min_segment_fraction)?;
+        non_negative("final_approach_s", self.final_approach_s)?;
+        if !(self.final_approach_speed_fraction > 0.0 && self.final_approach_speed_fraction <= 1.0)
+        {
+            return Err(ReplayError::Config(format!(
+                "final_approach_speed_fraction must lie in (0, 1], got {}",
+                self.final_approach_speed_fraction
+            )));
+        }
         non_negative(
             "acquire_consensus_tolerance_px",
             self.acquire_consensus_tolerance_px,
@@ -372,5 +396,17 @@ mod tests {
             ..ReplayConfig::default()
         };
         assert!(error(config).starts_with("acquire_search_px"));
+        for fraction in [0.0, 1.5, f64::NAN] {
+            let config = ReplayConfig {
+                final_approach_speed_fraction: fraction,
+                ..ReplayConfig::default()
+            };
+            assert!(error(config).starts_with("final_approach_speed_fraction must lie in (0, 1]"));
+        }
+        let config = ReplayConfig {
+            final_approach_s: -1.0,
+            ..ReplayConfig::default()
+        };
+        assert!(error(config).starts_with("final_approach_s"));
     }
 }

@@ -170,10 +170,13 @@ impl Replayer {
             .filter(|f| f.vote == winning && winning != Vote::None)
             .map(|f| violation_px(f.u_current, f.u_milestone, f.vote))
             .collect();
-        let velocity = self
+        let mut velocity = self
             .config
             .control
             .velocity(command, median(&mut violations));
+        if self.segment >= self.approach_from {
+            velocity.forward_mps *= self.config.final_approach_speed_fraction;
+        }
         Decision {
             frame_index,
             time_s,

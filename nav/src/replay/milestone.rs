@@ -27,7 +27,7 @@
 //!   clean data this is the literal rule (detected 2 frames after the minimum); with
 //!   noise a rise must stand out of the noise.
 //! - No milestone is declared before the robot has driven the segment for its taught
-//!   duration ([`min_driven_s`]): the replay is slower than the teaching (§V), so an
+//!   duration ([`guard`]): the replay is slower than the teaching (§V), so an
 //!   earlier rise is noise. Each early milestone leaves the robot a little further short
 //!   of the next segment's first image, never past it, until that segment's features can
 //!   no longer be found.
@@ -90,11 +90,16 @@ pub(super) struct MilestoneDetector {
     /// Positions of the tracked features (index, position) in the frame of the level's
     /// minimum.
     at_min: Vec<(usize, Point)>,
-    /// Time the robot has driven in this segment (commanded to move), seconds; the
-    /// segment is entered at the previous milestone's minimum frame.
+    /// How far the robot has driven in this segment, as seconds at the replay's full
+    /// speed (the final approach counts at its reduced speed); the segment is entered
+    /// at the previous milestone's minimum frame.
     segment_driven_s: f64,
-    /// The last step commanded motion (so the time to this frame was driven).
-    moving: bool,
+    /// Time the robot has been commanded to move in this segment, seconds (it turns at
+    /// the full turn rate in the final approach too).
+    segment_moving_s: f64,
+    /// The last step's forward speed as a fraction of the replay's (0: stopped), so the
+    /// time to this frame was driven at it.
+    speed_fraction: f64,
     /// Recent frame-to-frame changes of the level, for its noise.
     level_changes: VecDeque<f64>,
     /// The rise above `level_min` that marks the milestone (last computed).
@@ -106,6 +111,7 @@ impl MilestoneDetector {
     /// A new segment: no level yet, nothing driven in it.
     pub(super) fn enter_segment(&mut self) {
         self.segment_driven_s = 0.0;
+        self.segment_moving_s = 0.0;
         self.rises = 0;
         self.level = None;
         self.level_changes.clear();
@@ -117,21 +123,25 @@ impl MilestoneDetector {
         self.rises = 0;
     }
 
-    /// Whether the last step commanded motion.
-    pub(super) fn set_moving(&mut self, moving: bool) {
-        self.moving = moving;
+    /// The forward speed the last step commanded, as a fraction of the replay's speed
+    /// (0 for a stop).
+    pub(super) fn set_speed_fraction(&mut self, fraction: f64) {
+        self.speed_fraction = fraction;
     }
 
-    /// `dt_s` seconds passed since the last frame: driven if the robot was moving.
+    /// `dt_s` seconds passed since the last frame: driven at the last commanded speed.
     pub(super) fn advance(&mut self, dt_s: f64) {
-        if self.moving {
-            self.segment_driven_s += dt_s;
+        if self.speed_fraction > 0.0 {
+            self.segment_driven_s += dt_s * self.speed_fraction;
+            self.segment_moving_s += dt_s;
         }
     }
 
-    /// The segment was entered `driven_s` seconds ago (at the previous minimum).
-    pub(super) fn set_driven_s(&mut self, driven_s: f64) {
-        self.segment_driven_s = driven_s;
+    /// The segment was entered `moving_s` seconds ago (at the previous minimum), driven
+    /// at the last commanded speed since.
+    pub(super) fn set_driven_since_entry(&mut self, moving_s: f64) {
+        self.segment_moving_s = moving_s;
+        self.segment_driven_s = moving_s * self.speed_fraction;
     }
 
     /// Frame index of the level's minimum.
@@ -212,19 +222,34 @@ impl MilestoneDetector {
 
     /// The milestone is reached: the level has stayed above its minimum for
     /// `rise_frames` frames and risen above it by the margin, enough changes were seen
-    /// to tell noise, and the robot has driven at least `min_driven_s` in the segment.
-    pub(super) fn reached(&self, rise_frames: usize, min_driven_s: f64) -> bool {
+    /// to tell noise, and the robot has driven and turned for as long as `guard` asks.
+    pub(super) fn reached(&self, rise_frames: usize, guard: Guard) -> bool {
         self.rises >= rise_frames
             && self.risen_by_margin
             && self.level_changes.len() >= MIN_LEVEL_CHANGES
-            && self.segment_driven_s + 1e-9 >= min_driven_s
+            && self.guard_met(guard)
+    }
+
+    /// The robot has driven and turned in this segment for as long as `guard` asks.
+    fn guard_met(&self, guard: Guard) -> bool {
+        self.segment_driven_s + 1e-9 >= guard.drive_s
+            && self.segment_moving_s + 1e-9 >= guard.turn_s
     }
 }
 
+/// How long the robot must have driven in a segment before its milestone can be
+/// declared: `drive_s` at the replay's full forward speed (time at a reduced speed
+/// counts in proportion) and `turn_s` of moving at its turn rate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct Guard {
+    pub(super) drive_s: f64,
+    pub(super) turn_s: f64,
+}
+
 /// How long the robot must have driven in `segment` before its milestone can be
-/// declared, seconds (see `min_segment_fraction`, `min_segment_length_fraction` and
+/// declared (see `min_segment_fraction`, `min_segment_length_fraction` and
 /// `taught_segments`).
-pub(super) fn min_driven_s(config: &ReplayConfig, route: &Route, segment: usize) -> f64 {
+pub(super) fn guard(config: &ReplayConfig, route: &Route, segment: usize) -> Guard {
     let replay_mps = config.control.forward_speed_mps;
     if let Some(m) = config.taught_segments.get(segment) {
         // Whichever takes longer at the replay's speeds: driving the segment's length
@@ -233,18 +258,46 @@ pub(super) fn min_driven_s(config: &ReplayConfig, route: &Route, segment: usize)
         // milestone: the guard must then cover the whole turn at the replay's turn
         // rate, or each such milestone comes a little before the turn is done and the
         // robot falls behind the route's heading.
-        let drive_s = config.min_segment_length_fraction * m.length_m / replay_mps;
-        let turn_s = m.turn_deg / config.control.turn_rate_dps;
-        return drive_s.max(turn_s);
+        return Guard {
+            drive_s: config.min_segment_length_fraction * m.length_m / replay_mps,
+            turn_s: m.turn_deg / config.control.turn_rate_dps,
+        };
     }
-    match config.taught_speed_mps {
+    let drive_s = match config.taught_speed_mps {
         Some(taught_mps) => {
             let seg = &route.segments[segment];
             let taught_s = seg.milestone_time_s - seg.first_time_s;
             config.min_segment_length_fraction * taught_s * taught_mps / replay_mps
         }
         None => config.min_segment_fraction * route.settings.segment_duration_s,
+    };
+    Guard {
+        drive_s,
+        turn_s: 0.0,
     }
+}
+
+/// The taught length of the path from the start of each segment to the end of the
+/// route, metres, when the taught motion is known (`taught_segments`, else taught time
+/// × `taught_speed_mps`); `None` when it is not.
+pub(super) fn remaining_lengths_m(config: &ReplayConfig, route: &Route) -> Option<Vec<f64>> {
+    let lengths: Vec<f64> = if !config.taught_segments.is_empty() {
+        config.taught_segments.iter().map(|m| m.length_m).collect()
+    } else {
+        let taught_mps = config.taught_speed_mps?;
+        route
+            .segments
+            .iter()
+            .map(|s| (s.milestone_time_s - s.first_time_s) * taught_mps)
+            .collect()
+    };
+    let mut remaining = vec![0.0; lengths.len()];
+    let mut sum = 0.0;
+    for (r, l) in remaining.iter_mut().zip(&lengths).rev() {
+        sum += l;
+        *r = sum;
+    }
+    Some(remaining)
 }
 
 #[cfg(test)]
@@ -273,7 +326,7 @@ mod tests {
                 frame as f64 / 30.0,
                 tracked.into_iter(),
             );
-            if detector.reached(2, 0.0) {
+            if detector.reached(2, Guard::default()) {
                 reached.push(frame);
             }
         }
@@ -305,14 +358,31 @@ mod tests {
     #[test]
     fn the_driving_guard_holds_the_milestone_back() {
         let mut detector = MilestoneDetector::default();
-        detector.set_moving(true);
+        detector.set_speed_fraction(1.0);
         for frame in 0..12u64 {
             let change = if frame <= 8 { -10.0 } else { 5.0 };
             detector.advance(0.1);
             let tracked = [(0, Point::new(0.0, 0.0))];
             detector.update(100.0, &[change], frame, frame as f64, tracked.into_iter());
         }
-        assert!(detector.reached(2, 1.0));
-        assert!(!detector.reached(2, 1.5));
+        let guard = |drive_s, turn_s| Guard { drive_s, turn_s };
+        assert!(detector.reached(2, guard(1.0, 1.0)));
+        assert!(!detector.reached(2, guard(1.5, 0.0)));
+        assert!(!detector.reached(2, guard(0.0, 1.5)));
+    }
+
+    #[test]
+    fn time_at_a_reduced_speed_counts_in_proportion_toward_the_length_guard() {
+        let mut detector = MilestoneDetector::default();
+        detector.set_speed_fraction(0.25);
+        for _ in 0..10 {
+            detector.advance(0.1);
+        }
+        // 1 s moving at a quarter of the speed drives what 0.25 s at full speed does,
+        // and turns for the whole second.
+        let guard = |drive_s, turn_s| Guard { drive_s, turn_s };
+        assert!(detector.segment_driven_s < 0.26 && detector.segment_driven_s > 0.24);
+        assert!(!detector.guard_met(guard(0.3, 0.0)));
+        assert!(detector.guard_met(guard(0.2, 1.0)));
     }
 }

@@ -167,6 +167,8 @@ pub struct Replayer {
     /// Tracked count before the loss that stopped us.
     count_before_loss: usize,
     stopped_since_s: Option<f64>,
+    /// The first segment of the final approach (`final_approach_s`).
+    approach_from: usize,
 }
 
 impl Replayer {
@@ -179,6 +181,7 @@ impl Replayer {
         }
         config.validate(&route)?;
         let center_x = (route.settings.image_width as f32 - 1.0) / 2.0;
+        let approach_from = final_approach_start(&config, &route);
         let mut replayer = Self {
             config,
             route,
@@ -196,6 +199,7 @@ impl Replayer {
             recent_counts: VecDeque::new(),
             count_before_loss: 0,
             stopped_since_s: None,
+            approach_from,
         };
         replayer.enter_segment(0);
         Ok(replayer)
@@ -242,12 +246,12 @@ impl Replayer {
             Phase::Driving => {
                 self.milestone.advance(dt_s);
                 self.track(&pyramid, frame_index, frame.time_s);
-                let min_driven_s = milestone::min_driven_s(&self.config, &self.route, self.segment);
+                let guard = milestone::guard(&self.config, &self.route, self.segment);
                 if self.occlusion_detected() {
                     self.stop(frame.time_s);
                 } else if self
                     .milestone
-                    .reached(self.config.milestone_rise_frames, min_driven_s)
+                    .reached(self.config.milestone_rise_frames, guard)
                 {
                     milestone = Some(MilestoneEvent {
                         segment: self.segment,
@@ -272,7 +276,11 @@ impl Replayer {
             self.history.pop_front();
         }
         let decision = self.decision(frame_index, frame.time_s, acquired, milestone);
-        self.milestone.set_moving(decision.command != Command::Stop);
+        let speed_fraction = match decision.command {
+            Command::Stop => 0.0,
+            _ => decision.velocity.forward_mps / self.config.control.forward_speed_mps,
+        };
+        self.milestone.set_speed_fraction(speed_fraction);
         Ok(decision)
     }
 
@@ -293,7 +301,7 @@ impl Replayer {
         }
         self.enter_segment(self.segment + 1);
         // The frames since the minimum were driven in the new segment.
-        self.milestone.set_driven_s(driven_since_min_s);
+        self.milestone.set_driven_since_entry(driven_since_min_s);
         // The robot was at the milestone — where the next segment's first image was
         // taught — at the MSE minimum, `since_min` frames ago: establish correspondence
         // there, then catch up frame by frame.
@@ -394,6 +402,23 @@ impl Replayer {
             self.active.clear();
         }
     }
+}
+
+/// The first segment of the final approach: the last one that starts at least
+/// `final_approach_s` of driving at the replay's speed before the end of the taught path
+/// (the first segment if the whole path is shorter), or the last segment when the
+/// taught lengths are unknown.
+fn final_approach_start(config: &ReplayConfig, route: &Route) -> usize {
+    let last = route.segments.len() - 1;
+    let Some(remaining) = milestone::remaining_lengths_m(config, route) else {
+        return last;
+    };
+    let approach_m = config.final_approach_s * config.control.forward_speed_mps;
+    remaining
+        .iter()
+        .rposition(|&r| r >= approach_m)
+        .unwrap_or(0)
+        .min(last)
 }
 
 /// Median of the values (0 for none); reorders `values`.

@@ -272,6 +272,11 @@ pub struct Body<'a> {
     pub occluded: Box<dyn Fn(u64) -> bool + 'a>,
     pub commands: Vec<Velocity>,
     pub stops: usize,
+    /// Forward acceleration and braking limit, m/s²; infinite (the default) takes each
+    /// commanded speed at once.
+    pub forward_accel_mps2: f64,
+    /// Forward speed now, m/s: the commanded one, reached at `forward_accel_mps2`.
+    pub forward_mps_now: f64,
 }
 
 impl<'a> Body<'a> {
@@ -286,15 +291,20 @@ impl<'a> Body<'a> {
             occluded: Box::new(|_| false),
             commands: Vec::new(),
             stops: 0,
+            forward_accel_mps2: f64::INFINITY,
+            forward_mps_now: 0.0,
         }
     }
 
     fn advance(&mut self) {
         let dt = 1.0 / FPS;
         let yaw = self.pose.yaw_deg.to_radians();
+        let step = self.forward_accel_mps2 * dt;
+        let change = self.velocity.forward_mps - self.forward_mps_now;
+        self.forward_mps_now += change.clamp(-step, step);
         // Forward is +z at yaw 0; yaw left turns it toward −x.
-        self.pose.x_m -= self.velocity.forward_mps * dt * yaw.sin();
-        self.pose.z_m += self.velocity.forward_mps * dt * yaw.cos();
+        self.pose.x_m -= self.forward_mps_now * dt * yaw.sin();
+        self.pose.z_m += self.forward_mps_now * dt * yaw.cos();
         self.pose.yaw_deg += self.velocity.turn_rate_dps * dt;
     }
 }
