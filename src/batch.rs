@@ -14,6 +14,8 @@ use qualnav_experiments::report::{self, SeedRuns, SummaryRow};
 use qualnav_experiments::{
     NoObserver, Progress, QUICK_LENGTH_M, TrialSpec, discover, run_trial_in_scene,
 };
+
+use crate::progress::TrialBars;
 use qualnav_scenes::Scene;
 
 /// What `--help` says about Rerun recordings (with the `rerun` feature).
@@ -158,44 +160,6 @@ impl RerunPlan {
     }
 }
 
-/// Prints progress on stderr at most every two seconds, and at every phase change.
-struct Reporter {
-    label: String,
-    last: Option<Instant>,
-    last_phase: &'static str,
-}
-
-impl Reporter {
-    fn report(&mut self, p: &Progress) {
-        let due = self.last.is_none_or(|t| t.elapsed().as_secs_f64() >= 2.0)
-            || p.phase != self.last_phase;
-        if !due {
-            return;
-        }
-        self.last = Some(Instant::now());
-        self.last_phase = p.phase;
-        if p.phase == "replay" {
-            note!(
-                "{} replay: segment {}/{}, frame {}, sim {:.1}/{:.0} s",
-                self.label,
-                p.segment,
-                p.segments,
-                p.frame,
-                p.sim_time_s,
-                p.sim_time_limit_s
-            );
-        } else {
-            note!(
-                "{} teach: segment {}, frame {}, sim {:.1} s",
-                self.label,
-                p.segment,
-                p.frame,
-                p.sim_time_s
-            );
-        }
-    }
-}
-
 /// Loads every trial file and its world, and checks that `out` can take the results,
 /// before any trial runs: a typo in the last of ten files is reported in a second, not
 /// after an hour of simulation. Reports every bad file, not only the first. The worlds
@@ -235,23 +199,21 @@ fn load_all(paths: &[PathBuf], out: &Path) -> anyhow::Result<Vec<(TrialSpec, Sce
     Ok(specs)
 }
 
+/// Runs one trial and writes its directory; `label` starts its result line, which goes
+/// out through `bars`, like every other line about it.
 fn run_one_trial(
     spec: &TrialSpec,
     scene: &Scene,
-    label: String,
+    label: &str,
     out: &Path,
     quick: bool,
     rerun: &RerunPlan,
+    bars: &TrialBars,
 ) -> anyhow::Result<qualnav_experiments::TrialResult> {
     let spec = if quick {
         spec.quick(QUICK_LENGTH_M)
     } else {
         spec.clone()
-    };
-    let mut reporter = Reporter {
-        label,
-        last: None,
-        last_phase: "",
     };
     let dir = out.join(&spec.name);
     // The trial's files are written into a staging directory beside `dir` and moved
@@ -260,14 +222,14 @@ fn run_one_trial(
     let context = || format!("trial {} ({})", spec.name, spec.file.display());
     let (result, recording) = if rerun.wanted() {
         record_trial(&spec, scene, quick, staged.path(), rerun, &mut |p| {
-            reporter.report(p)
+            bars.update(p)
         })?
     } else {
         let result = run_trial_in_scene(
             &spec,
             scene,
             quick,
-            &mut |p| reporter.report(p),
+            &mut |p| bars.update(p),
             &mut NoObserver,
             Instant::now(),
         )
@@ -290,18 +252,16 @@ fn run_one_trial(
         Err(_) => p,
     });
     if let Some(p) = &recording {
-        note!(
-            "{}: Rerun recording {} (open it with `rerun {}`)",
-            result.name,
+        bars.say(&format!(
+            "{label}: Rerun recording {} (open it with `rerun {}`)",
             p.display(),
             p.display()
-        );
+        ));
     }
     let m = &result.metrics;
     let [paper_max, paper_final] = result.paper.errors_text();
-    note!(
-        "{}: {} ({}/{} segments, {} stops), max error {:.3} m, final {:.3} m, {:.0} % < 0.2 m; paper: {} max {} final {}; {:.0} s wall -> {}",
-        result.name,
+    bars.say(&format!(
+        "{label}: {} ({}/{} segments, {} stops), max error {:.3} m, final {:.3} m, {:.0} % < 0.2 m; paper: {} max {} final {}; {:.0} s wall -> {}",
         result.replay.outcome.as_str(),
         result.replay.segments_reached,
         result.replay.segments,
@@ -314,7 +274,7 @@ fn run_one_trial(
         paper_final,
         result.wall.total_s,
         dir.display()
-    );
+    ));
     Ok(result)
 }
 
@@ -420,17 +380,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let n = runs.len();
     let mut results = Vec::new();
     let mut failed = Vec::new();
+    let mut bars = TrialBars::new(n);
     for (i, (trial, spec)) in runs.iter().enumerate() {
         let label = format!("[{}/{n}] {}", i + 1, spec.name);
-        note!(
-            "{label}: {} m, scene {}",
-            format_len(spec, args.quick),
-            spec.scene_path().display()
-        );
-        match run_one_trial(spec, &specs[*trial].1, label, &args.out, args.quick, &plan) {
+        bars.start(i, &format!("{label} ({} m)", format_len(spec, args.quick)));
+        let scene = &specs[*trial].1;
+        match run_one_trial(spec, scene, &label, &args.out, args.quick, &plan, &bars) {
             Ok(r) => results.push(Ok(r)),
             Err(e) => {
-                note!("error: {e:#}");
+                bars.say(&format!("{label}: error: {e:#}"));
                 failed.push(spec.name.clone());
                 results.push(Err((
                     spec.name.clone(),
@@ -440,6 +398,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
     }
+    bars.finish();
     let adapter = results
         .iter()
         .find_map(|r| r.as_ref().ok().map(|r| r.adapter.clone()))
@@ -508,7 +467,6 @@ pub fn run_single(args: RunArgs) -> anyhow::Result<()> {
     let (spec, scene) = load_all(std::slice::from_ref(&args.trial), &args.out)?
         .pop()
         .expect("one trial file gives one trial");
-    let label = spec.name.clone();
     #[cfg(feature = "rerun")]
     let plan = RerunPlan {
         file: args.rerun.clone(),
@@ -518,5 +476,11 @@ pub fn run_single(args: RunArgs) -> anyhow::Result<()> {
     };
     #[cfg(not(feature = "rerun"))]
     let plan = RerunPlan::default();
-    run_one_trial(&spec, &scene, label, &args.out, args.quick, &plan).map(|_| ())
+    let mut bars = TrialBars::new(1);
+    bars.start(0, &format!("{} ({} m)", spec.name, format_len(&spec, args.quick)));
+    let result = run_one_trial(
+        &spec, &scene, &spec.name, &args.out, args.quick, &plan, &bars,
+    );
+    bars.finish();
+    result.map(|_| ())
 }

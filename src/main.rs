@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 mod console;
 mod interrupt;
 mod numbers;
+mod progress;
 
 // --- subcommand modules (one line each) ---
 mod batch;

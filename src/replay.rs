@@ -7,7 +7,8 @@ use anyhow::{Context, Result};
 use clap::Args as ClapArgs;
 use qualnav::control::{Command, ControlConfig};
 use qualnav::replay::{ReplayConfig, ReplayState, Replayer};
-use std::fmt::Write as _;
+use qualnav_files::Fixed;
+use serde::Serialize;
 use std::path::PathBuf;
 
 use crate::offline::{FramesArgs, frames_help};
@@ -47,6 +48,27 @@ pub struct Args {
     robot: crate::robot::RobotArgs,
 }
 
+/// One row of the decisions CSV (the header in the help above).
+#[derive(Serialize)]
+struct DecisionRow {
+    frame: u64,
+    time_s: Fixed<6>,
+    segment: usize,
+    state: &'static str,
+    n_left: usize,
+    n_right: usize,
+    command: &'static str,
+    mse_px2: Option<Fixed<4>>,
+    tracked: usize,
+    /// The frame's file name; quoted by the CSV writer when it needs it.
+    file: String,
+}
+
+const HEADER: &[&str] = &[
+    "frame", "time_s", "segment", "state", "n_left", "n_right", "command", "mse_px2", "tracked",
+    "file",
+];
+
 pub fn run(args: Args) -> Result<()> {
     let route = load_route(&args.route)?;
     let segments = route.segments.len();
@@ -67,12 +89,12 @@ pub fn run(args: Args) -> Result<()> {
     args.frames.dir()?;
     let mut replayer = Replayer::new(route, config).context("cannot replay this route")?;
     let mut frames = args.frames.open()?;
-    let mut csv =
-        String::from("frame,time_s,segment,state,n_left,n_right,command,mse_px2,tracked,file\n");
+    let mut rows = Vec::new();
     let (mut straight, mut left, mut right, mut stopped) = (0usize, 0usize, 0usize, 0usize);
     let mut milestones = Vec::new();
     let mut last_state = ReplayState::Driving;
     let mut last_segment = 0;
+    let bar = crate::progress::frames(frames.len());
     let mut index = 0;
     while let Some(frame) = frames.next_frame()? {
         let file = frames.file(index).to_path_buf();
@@ -88,37 +110,32 @@ pub fn run(args: Args) -> Result<()> {
         if let Some(m) = d.milestone {
             milestones.push((m.segment, m.minimum_frame));
         }
-        let mse = d.mse_px2.map(|m| format!("{m:.4}")).unwrap_or_default();
-        let name = file
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        // Quote the file name only if CSV needs it.
-        let name = if name.contains([',', '"', '\n']) {
-            format!("\"{}\"", name.replace('"', "\"\""))
-        } else {
-            name
-        };
-        writeln!(
-            csv,
-            "{},{:.6},{},{},{},{},{},{},{},{}",
-            d.frame_index,
-            d.time_s,
-            d.segment,
-            d.state.as_str(),
-            d.votes.n_left,
-            d.votes.n_right,
-            d.command,
-            mse,
-            d.tracked,
-            name
-        )
-        .expect("writing to a String cannot fail");
+        rows.push(DecisionRow {
+            frame: d.frame_index,
+            time_s: Fixed(d.time_s),
+            segment: d.segment,
+            state: d.state.as_str(),
+            n_left: d.votes.n_left,
+            n_right: d.votes.n_right,
+            command: d.command.as_str(),
+            mse_px2: d.mse_px2.map(|m| Fixed(f64::from(m))),
+            tracked: d.tracked,
+            file: file
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        });
         last_state = d.state;
         last_segment = d.segment;
         index += 1;
+        bar.set_position(index as u64);
+        bar.set_message(format!(
+            "segment {}/{segments}, {:.1} s",
+            d.segment, d.time_s
+        ));
     }
-    qualnav_files::write_atomic(&args.out, csv.as_bytes())?;
+    bar.finish_and_clear();
+    qualnav_files::write_csv_atomic(&args.out, HEADER, rows)?;
     let end = match last_state {
         ReplayState::Finished => "finished: reached the last milestone".to_string(),
         ReplayState::Lost => format!("LOST in segment {last_segment}"),
@@ -140,4 +157,26 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     outln!("  decisions written to {}", args.out.display())?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_header_names_the_record_fields() {
+        let row = DecisionRow {
+            frame: 0,
+            time_s: Fixed(0.0),
+            segment: 0,
+            state: "driving",
+            n_left: 0,
+            n_right: 0,
+            command: "straight",
+            mse_px2: None,
+            tracked: 0,
+            file: "f.png".into(),
+        };
+        assert_eq!(qualnav_files::header_of(&row), HEADER);
+    }
 }

@@ -8,14 +8,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::{Args as ClapArgs, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
 use qualnav_experiments::Progress;
 use qualnav_experiments::sweep::plan::PlanFile;
 use qualnav_experiments::sweep::report::{self, Collected};
 use qualnav_experiments::sweep::{Plan, RunState, SweepFile, store};
 
 use crate::console::{note, outln};
-use crate::interrupt;
+use crate::{interrupt, progress};
 
 const SWEEP_HELP: &str = "\
 A sweep file (experiments/sweeps/*.toml) names a base trial and the axes to vary, each a
@@ -412,21 +411,7 @@ fn local(sweep: &Path, out: &Path, flags: &PlanFlags, jobs: usize) -> anyhow::Re
         todo.len(),
         out.join("logs").display()
     );
-    let bar = ProgressBar::new(n as u64).with_position((n - todo.len()) as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{bar:30} {pos}/{len} runs, {msg} [{elapsed_precise}, ETA {eta}]",
-        )
-        .expect("a valid template"),
-    );
-    bar.reset_eta();
-    let say = |line: String| {
-        if bar.is_hidden() {
-            note!("{line}");
-        } else {
-            bar.println(line);
-        }
-    };
+    let bar = progress::counter(n as u64, (n - todo.len()) as u64, "runs");
     let mut queue = todo.into_iter();
     let mut running: Vec<Worker> = Vec::new();
     let mut failed = Vec::new();
@@ -466,10 +451,10 @@ fn local(sweep: &Path, out: &Path, flags: &PlanFlags, jobs: usize) -> anyhow::Re
                 s => s,
             };
             let done = finished_here + failed.len();
-            say(format!(
-                "[{done}] {}",
-                run_line(&plan, &state, worker.index)
-            ));
+            progress::say(
+                &bar,
+                &format!("[{done}] {}", run_line(&plan, &state, worker.index)),
+            );
             bar.inc(1);
             bar.set_message(format!("{} failed", failed.len()));
         }

@@ -50,6 +50,7 @@ pub fn run(args: Args) -> Result<()> {
     let frames_dir = args.frames.dir()?;
     let mut teacher = Teacher::new(config).context("invalid teaching options")?;
     let mut frames = args.frames.open()?;
+    let bar = crate::progress::frames(frames.len());
     let mut index = 0;
     while let Some(frame) = frames.next_frame()? {
         let step = teacher
@@ -59,7 +60,10 @@ pub fn run(args: Args) -> Result<()> {
             log::debug!("segment {segment}: {stored} features stored");
         }
         index += 1;
+        bar.set_position(index as u64);
+        bar.set_message(format!("segment {}, {:.1} s", step.segment, frame.time_s));
     }
+    bar.finish_and_clear();
     let route = teacher
         .finish()
         .with_context(|| format!("cannot make a route from {}", frames_dir.display()))?;

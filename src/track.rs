@@ -8,7 +8,8 @@ use qualnav::image::{GrayImage, Pyramid};
 use qualnav::klt::{
     Illumination, KltConfig, Point, Track, TrackStatus, select_features, track_features,
 };
-use std::fmt::Write as _;
+use qualnav_files::Fixed;
+use serde::Serialize;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -132,7 +133,7 @@ fn track(args: Args) -> Result<()> {
     };
     let mut prev = prev_pyramid;
 
-    let mut csv = String::from("frame,id,x,y,status,alpha,beta,residue,contrast,reason\n");
+    let mut rows = Vec::new();
     let mut state: Vec<Track> = starts
         .iter()
         .map(|&point| Track {
@@ -144,7 +145,7 @@ fn track(args: Args) -> Result<()> {
             contrast: 0.0,
         })
         .collect();
-    write_rows(&mut csv, 0, &state);
+    push_rows(&mut rows, 0, &state);
     for (k, frame) in frames.iter().enumerate().skip(1) {
         let next = Pyramid::new(frame, config.pyramid_levels);
         let active: Vec<usize> = (0..state.len())
@@ -155,18 +156,19 @@ fn track(args: Args) -> Result<()> {
         for (&i, t) in active.iter().zip(tracks) {
             state[i] = t;
         }
-        write_rows(&mut csv, k, &state);
+        push_rows(&mut rows, k, &state);
         let alive = state.iter().filter(|t| t.status.is_tracked()).count();
         log::debug!("frame {k}: {alive} of {} features tracked", state.len());
         prev = next;
     }
 
     match &args.out {
-        Some(path) => Ok(qualnav_files::write_atomic(path, csv.as_bytes())?),
+        Some(path) => Ok(qualnav_files::write_csv_atomic(path, HEADER, rows)?),
         None => {
+            let csv = qualnav_files::csv_bytes(HEADER, rows).context("cannot write the CSV")?;
             let mut stdout = std::io::stdout().lock();
             stdout
-                .write_all(csv.as_bytes())
+                .write_all(&csv)
                 .and_then(|()| stdout.flush())
                 .context("cannot write to stdout")
         }
@@ -196,17 +198,64 @@ fn read_points(path: &Path, w: usize, h: usize) -> Result<Vec<Point>> {
     })
 }
 
-fn write_rows(csv: &mut String, frame: usize, tracks: &[Track]) {
+/// One row of the output: a feature in a frame.
+#[derive(Serialize)]
+struct TrackRow {
+    frame: usize,
+    id: usize,
+    x: Fixed<3>,
+    y: Fixed<3>,
+    status: &'static str,
+    alpha: Fixed<4>,
+    beta: Fixed<3>,
+    residue: Fixed<3>,
+    contrast: Fixed<3>,
+    reason: &'static str,
+}
+
+const HEADER: &[&str] = &[
+    "frame", "id", "x", "y", "status", "alpha", "beta", "residue", "contrast", "reason",
+];
+
+fn push_rows(rows: &mut Vec<TrackRow>, frame: usize, tracks: &[Track]) {
     for (id, t) in tracks.iter().enumerate() {
         let (status, reason) = match t.status {
             TrackStatus::Tracked => ("tracked", ""),
             TrackStatus::Lost(r) => ("lost", r.as_str()),
         };
-        // Writing to a String cannot fail.
-        let _ = writeln!(
-            csv,
-            "{frame},{id},{:.3},{:.3},{status},{:.4},{:.3},{:.3},{:.3},{reason}",
-            t.point.x, t.point.y, t.alpha, t.beta, t.residue, t.contrast
-        );
+        rows.push(TrackRow {
+            frame,
+            id,
+            x: Fixed(f64::from(t.point.x)),
+            y: Fixed(f64::from(t.point.y)),
+            status,
+            alpha: Fixed(f64::from(t.alpha)),
+            beta: Fixed(f64::from(t.beta)),
+            residue: Fixed(f64::from(t.residue)),
+            contrast: Fixed(f64::from(t.contrast)),
+            reason,
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_header_names_the_record_fields() {
+        let row = TrackRow {
+            frame: 0,
+            id: 0,
+            x: Fixed(0.0),
+            y: Fixed(0.0),
+            status: "tracked",
+            alpha: Fixed(1.0),
+            beta: Fixed(0.0),
+            residue: Fixed(0.0),
+            contrast: Fixed(0.0),
+            reason: "",
+        };
+        assert_eq!(qualnav_files::header_of(&row), HEADER);
     }
 }

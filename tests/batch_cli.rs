@@ -27,10 +27,15 @@ fn batch_on_a_tiny_trial_writes_the_summary_and_every_per_trial_file() {
     let status = cmd.output().unwrap();
     let stderr = String::from_utf8_lossy(&status.stderr);
     assert!(status.status.success(), "{stderr}");
-    // Progress on stderr: trial i/N, the phases, the result line.
-    assert!(stderr.contains("[1/1] tiny"), "{stderr}");
-    assert!(stderr.contains("replay: segment"), "{stderr}");
-    assert!(stderr.contains("tiny: finished"), "{stderr}");
+    // stderr is no terminal here: no bars, no per-frame lines, one line for the trial
+    // (trial i/N and its result) and one for the batch.
+    assert!(stderr.contains("[1/1] tiny: finished"), "{stderr}");
+    assert!(!stderr.contains("replay: segment"), "{stderr}");
+    let trial_lines = stderr.lines().filter(|l| l.contains("tiny")).count();
+    #[cfg(not(feature = "rerun"))]
+    assert_eq!(trial_lines, 1, "{stderr}");
+    #[cfg(feature = "rerun")]
+    assert_eq!(trial_lines, 2, "the result and the recording: {stderr}");
     let summary = std::fs::read_to_string(out.path().join("summary.md")).unwrap();
     assert!(summary.contains("| [tiny](tiny/summary.md) |"), "{summary}");
     assert!(summary.contains("**finished**"), "{summary}");
@@ -61,13 +66,13 @@ fn batch_on_a_tiny_trial_writes_the_summary_and_every_per_trial_file() {
     let panels = if milestones > 8 { 2 } else { 1 };
     assert_eq!(
         mse.dimensions(),
-        (1000, panels * 400),
+        (1200, panels * 500),
         "{milestones} milestones"
     );
     let features = image::open(out.path().join("tiny/features.png"))
         .unwrap()
         .to_rgb8();
-    assert_eq!(features.dimensions(), (3 * 480, 2 * 360), "three segments");
+    assert_eq!(features.dimensions(), (3 * 640, 2 * 480), "three segments");
     let trial_md = std::fs::read_to_string(out.path().join("tiny/summary.md")).unwrap();
     assert!(trial_md.contains("![MSE vs frame](mse.png)"), "{trial_md}");
     #[cfg(feature = "rerun")]

@@ -5,12 +5,13 @@
 //! - [`spec`]: trial files (`experiments/*.toml`).
 //! - [`runner`]: one trial through the nav drive loops and the simulator seam.
 //! - [`metrics`]: error against the taught path vs distance travelled.
-//! - [`charts`]: parameter-sweep charts (success rate, heatmap, error spread) drawn
-//!   with `plotters` and a bundled font.
+//! - [`progress`]: what a running trial reports on every frame, and how far along it is.
+//! - [`charts`]: every figure's drawing, with `plotters` and a bundled font: the
+//!   parameter-sweep charts (success rate, heatmap, error spread) and the line and dot
+//!   panels of the trial figures.
 //! - [`census`]: what the features lay on (ground, structure, vegetation, occluder,
 //!   sky), and the replay's features found off their taught place.
 //! - [`report`]: per-trial files, plots and the summary table, written atomically.
-//! - [`plot`]: small PNG line and scatter plots.
 //! - [`sweep`]: one trial over a grid of settings × seeds (`qualnav sweep`), planned,
 //!   run in shards, collected into a success-rate report.
 //! - `recording` (cargo feature `rerun`, off by default): a [`runner::TrialObserver`]
@@ -19,7 +20,7 @@
 pub mod census;
 pub mod charts;
 pub mod metrics;
-pub mod plot;
+pub mod progress;
 #[cfg(feature = "rerun")]
 pub mod recording;
 pub mod report;

@@ -34,6 +34,8 @@ use serde::Serialize;
 
 use crate::census::{CensusTally, FeatureCensus};
 use crate::metrics::{ErrorSample, PathMetrics, PoseSample, path_metrics, thin};
+pub use crate::progress::Progress;
+use crate::progress::teach_duration_s;
 use crate::spec::TrialSpec;
 
 /// Why a trial could not be run at all (as opposed to a replay that got lost).
@@ -80,20 +82,6 @@ impl Outcome {
             Outcome::TimedOut => "timed out",
         }
     }
-}
-
-/// What the runner reports while it works (the CLI prints it on stderr).
-#[derive(Clone, Copy, Debug)]
-pub struct Progress {
-    /// `"teach"` or `"replay"`.
-    pub phase: &'static str,
-    pub frame: u64,
-    /// Current segment (teach: segments cut so far).
-    pub segment: usize,
-    /// Segments in the route (replay only).
-    pub segments: usize,
-    pub sim_time_s: f64,
-    pub sim_time_limit_s: f64,
 }
 
 /// Wall time spent, seconds.
@@ -344,6 +332,7 @@ pub fn run_trial_in_scene(
     let teach_limit_s = 2.0 * spec.path_length_m() / spec.teach.forward_mps
         + 360.0 * (wp.len() as f64) / spec.teach.turn_rate_dps
         + 30.0;
+    let teach_expected_s = teach_duration_s(wp, spec.teach.forward_mps, spec.teach.turn_rate_dps);
     let mut sim = simulation(
         scene,
         start,
@@ -390,6 +379,7 @@ pub fn run_trial_in_scene(
                 segments: 0,
                 sim_time_s: frame.time_s,
                 sim_time_limit_s: teach_limit_s,
+                expected_s: teach_expected_s,
             });
             ControlFlow::Continue(())
         },
@@ -500,6 +490,7 @@ pub fn run_trial_in_scene(
             segments,
             sim_time_s: frame.time_s,
             sim_time_limit_s: limit_s,
+            expected_s: teach_time_s,
         });
         ControlFlow::Continue(())
     })

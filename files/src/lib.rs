@@ -1,7 +1,8 @@
 //! # qualnav-files — one output discipline for every writer
 //!
 //! Every file qualnav writes (routes, images, CSVs, reports, recordings) goes through
-//! [`write_atomic`] or a [`Staged`] file, so that:
+//! [`write_atomic`], [`write_csv_atomic`] (serde records through the `csv` crate) or a
+//! [`Staged`] file, so that:
 //!
 //! - only regular files are written: an output path that exists and is something else (a
 //!   directory, a device such as `/dev/full`, a FIFO) is refused before anything is
@@ -14,6 +15,7 @@
 //! - the temporary file has a recognisable name ([`TEMP_MARKER`]) and is removed on every
 //!   error path; [`remove_stale_temps`] clears those left by a process that was killed.
 
+mod csv_table;
 mod staged_dir;
 mod temps;
 
@@ -21,6 +23,7 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+pub use csv_table::{Fixed, csv_bytes, header_of, write_csv_atomic};
 pub use staged_dir::StagedDir;
 pub use temps::{remove_live_temps, remove_stale_temps};
 

@@ -10,11 +10,14 @@
 //! - [`sweep`]: a parameter sweep — success rate against one axis with Wilson
 //!   intervals, a success heatmap over two axes, and the distribution of an error per
 //!   cell.
+//! - [`xy`]: line and dot panels on numeric axes, which the trial figures (the paper's
+//!   Figs. 5, 6, 8, 9 and the error plot, in `crate::report::figures`) are made of.
 //!
 //! Callers pass plain data (strings, numbers, `Option`s); nothing in the public
 //! signatures is a `plotters` type.
 
 pub mod sweep;
+pub mod xy;
 
 pub use sweep::{
     CellPoint, error_distribution_chart, success_heatmap, success_rate_chart, wilson_interval,
@@ -231,6 +234,21 @@ pub(crate) fn tick_labels(ticks: &[f64]) -> Vec<String> {
             }
         })
         .collect()
+}
+
+/// Height of an axis description, pixels.
+pub(crate) const DESC_PX: u32 = AXIS_LABEL_PX as u32 + 4;
+
+/// Width of a y label area holding tick labels as wide as `widest` and a rotated
+/// axis description.
+pub(crate) fn y_area_width(widest: &str) -> u32 {
+    text_width(widest, &text_style(TICK_PX, INK)) + LABEL_GAP as u32 + 12 + DESC_PX
+}
+
+/// Height of an x label area holding labels `depth` pixels deep and an axis
+/// description.
+pub(crate) fn x_area_height(depth: u32) -> u32 {
+    LABEL_GAP as u32 + depth + 12 + DESC_PX
 }
 
 /// Tick labels of a plot whose pixels are `plot`: `x` as (pixel column, label) under

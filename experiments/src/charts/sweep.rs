@@ -18,6 +18,7 @@ use super::{
     ACCENT, AXIS_LABEL_PX, Area, ChartError, GRID, INK, LABEL_GAP, MARGIN, MUTED, NOTE_PX, SIZE,
     TICK_PX, draw_axis_descs, draw_header, draw_text, draw_tick_labels, draw_x_categories,
     header_height, layout_x_categories, render, text_style, text_width, tick_labels,
+    x_area_height, y_area_width,
 };
 
 /// The `z` of a two-sided 95 % interval.
@@ -62,21 +63,6 @@ pub struct CellPoint {
     pub finished: usize,
     /// Runs in the cell; 0 draws no marker, only a "no runs" note.
     pub runs: usize,
-}
-
-/// Height of an axis description, pixels.
-const DESC_PX: u32 = AXIS_LABEL_PX as u32 + 4;
-
-/// Width of a y label area holding tick labels as wide as `widest` and a rotated
-/// axis description.
-fn y_area_width(widest: &str) -> u32 {
-    text_width(widest, &text_style(TICK_PX, INK)) + LABEL_GAP as u32 + 12 + DESC_PX
-}
-
-/// Height of an x label area holding labels `depth` pixels deep and an axis
-/// description.
-fn x_area_height(depth: u32) -> u32 {
-    LABEL_GAP as u32 + depth + 12 + DESC_PX
 }
 
 /// A numeric range around `xs` with a little room at both ends.

@@ -79,3 +79,20 @@ pub fn clusters(img: &RgbImage, c: RGBColor) -> Vec<(f64, f64)> {
 pub fn ticks(names: &[&str]) -> Vec<String> {
     names.iter().map(|s| s.to_string()).collect()
 }
+
+/// A panel's text at offset `(ox, oy)` and size `(w, h)`: the title across the top, the
+/// y-axis description at the left, the x-axis description at the bottom.
+pub fn assert_panel_text(img: &RgbImage, (ox, oy, w, h): (u32, u32, u32, u32)) {
+    assert!(
+        dark(img, (ox + w / 4, oy, ox + 3 * w / 4, oy + 50)) > 100,
+        "title of the panel at ({ox}, {oy})"
+    );
+    assert!(
+        dark(img, (ox, oy + h / 4, ox + 50, oy + 3 * h / 4)) > 80,
+        "y-axis label of the panel at ({ox}, {oy})"
+    );
+    assert!(
+        dark(img, (ox + w / 4, oy + h - 48, ox + 3 * w / 4, oy + h)) > 80,
+        "x-axis label of the panel at ({ox}, {oy})"
+    );
+}

@@ -1,13 +1,28 @@
-//! The paper's figures from a trial's replay: Fig. 5 (the MSE of the feature
+//! The paper's figures from a trial: Figs. 6 and 9 (the taught and replayed paths from
+//! above), the error against distance travelled, Fig. 5 (the MSE of the feature
 //! x-coordinates against the milestone vs frame, milestones marked) and Fig. 8 (the
 //! normalized coordinates of eq. (1) vs frame for three segments, and their decision
-//! space, Fig. 4).
+//! space, Fig. 4). The data is picked here; the panels are drawn by [`crate::charts::xy`].
 
 use image::{Rgb, RgbImage};
 use qualnav::control::{self, Vote};
 
-use crate::plot::{self, Plot, Series, Style};
+use crate::charts::ChartError;
+use crate::charts::xy::{self, Dashed, Mark, Panel, Series, Style};
 use crate::runner::{DecisionRow, TrialResult};
+
+/// Size of each of Fig. 8's six panels, and of Fig. 5's panels, pixels.
+pub const FIG8_PANEL: (u32, u32) = (640, 480);
+pub const MSE_PANEL: (u32, u32) = (1200, 500);
+/// Size of the top view (Figs. 6, 9) and of the error plot, pixels.
+pub const TOP_VIEW: (u32, u32) = (1000, 800);
+pub const ERROR_PLOT: (u32, u32) = (1200, 500);
+
+/// Background of the vote regions: turn left, no vote, turn right (the dots' colours,
+/// lighter).
+pub(super) const LEFT_SHADE: Rgb<u8> = Rgb([250, 222, 222]);
+pub(super) const NONE_SHADE: Rgb<u8> = Rgb([236, 236, 236]);
+pub(super) const RIGHT_SHADE: Rgb<u8> = Rgb([220, 230, 250]);
 
 /// Fig. 5's data: `(frame, MSE px²)` for every replay frame (NaN where no feature was
 /// tracked) and the frames where milestones were found (the MSE minima).
@@ -47,40 +62,42 @@ pub(super) fn mse_axis_top(values: &[f64]) -> (f64, bool) {
 /// Fig. 5: the MSE between the current and the milestone feature x-coordinates vs
 /// frame, milestones marked; with more than eight milestones a second panel zooms in
 /// on five segments in the middle of the run.
-pub fn mse_figure(r: &TrialResult) -> RgbImage {
+pub fn mse_figure(r: &TrialResult) -> Result<RgbImage, ChartError> {
     let (points, milestones) = mse_series(r);
     let values: Vec<f64> = points.iter().map(|p| p[1]).collect();
     let (top, clipped) = mse_axis_top(&values);
     let panel = |title: &str, pts: &[[f64; 2]], x_range: Option<[f64; 2]>| {
-        plot::render(
-            &Plot {
+        xy::panel(
+            &Panel {
                 title,
-                x_label: "REPLAY FRAME",
-                y_label: "MSE (PX2)",
+                x_label: "Replay frame",
+                y_label: "MSE (px²)",
+                size: MSE_PANEL,
                 x_range,
                 y_range: Some([0.0, top]),
-                vertical_lines_x: &milestones,
-                width: 1000,
-                height: 400,
-                ..Plot::default()
+                vertical: Some(Dashed {
+                    at: &milestones,
+                    label: "milestone found",
+                }),
+                ..Panel::default()
             },
             &[Series {
                 points: pts,
-                color: plot::RED,
-                label: "MSE OF X VS MILESTONE",
+                colour: xy::RED,
+                label: "MSE of feature x vs the milestone image",
                 style: Style::Line,
             }],
         )
     };
     let clip_note = if clipped {
-        format!(", ABOVE {top:.0} CLIPPED")
+        format!(" (above {top:.0} px² drawn at the top)")
     } else {
         String::new()
     };
-    let title = format!("{} MSE VS FRAME, DASHED: MILESTONES{clip_note}", r.name);
-    let whole = panel(&title, &points, None);
+    let title = format!("{}: MSE vs frame{clip_note}", r.name);
+    let whole = panel(&title, &points, None)?;
     if milestones.len() <= 8 {
-        return whole;
+        return Ok(whole);
     }
     // Five segments around the middle: from the milestone before to the one after.
     let mid = milestones.len() / 2;
@@ -93,9 +110,9 @@ pub fn mse_figure(r: &TrialResult) -> RgbImage {
         .copied()
         .filter(|p| p[0] >= a && p[0] <= b)
         .collect();
-    let title = format!("ZOOM: FRAMES {a:.0} TO {b:.0}");
-    let detail = panel(&title, &zoom, Some([a, b]));
-    plot::tile(&[whole, detail], 1)
+    let title = format!("Zoom: frames {a:.0} to {b:.0}");
+    let detail = panel(&title, &zoom, Some([a, b]))?;
+    Ok(xy::tile(&[whole, detail], 1))
 }
 
 /// The segments Fig. 8 shows: three spread over the replay (at 20 %, 50 % and 80 % of
@@ -158,20 +175,12 @@ pub fn fig8_locations(r: &TrialResult) -> Vec<(usize, [f64; 2])> {
 /// Background of Fig. 8's top panels: the bands of eq. (1).
 fn band(_x: f64, y: f64) -> Option<Rgb<u8>> {
     Some(if y < 0.0 {
-        Rgb([250, 222, 222])
+        LEFT_SHADE
     } else if y <= 1.0 {
-        Rgb([236, 236, 236])
+        NONE_SHADE
     } else {
-        Rgb([220, 230, 250])
+        RIGHT_SHADE
     })
-}
-
-fn vote_color(v: Vote) -> Rgb<u8> {
-    match v {
-        Vote::Left => plot::RED,
-        Vote::Right => plot::BLUE,
-        Vote::None => plot::GRAY,
-    }
 }
 
 /// Fig. 8: for three segments, the normalized coordinate y of eq. (1) of every tracked
@@ -179,16 +188,15 @@ fn vote_color(v: Vote) -> Rgb<u8> {
 /// the vote cast, which also honours the dead zone), and below each, the features of
 /// the segment's second frame in the decision space of Fig. 4 (u_d across, u_t up),
 /// shaded by the vote the rule gives there.
-pub fn features_figure(r: &TrialResult) -> RgbImage {
+pub fn features_figure(r: &TrialResult) -> Result<RgbImage, ChartError> {
     let segments = fig8_segments(r);
     if segments.is_empty() {
-        let title = format!("{} NO SEGMENT WITH TRACKED FEATURES", r.name);
-        return plot::render(
-            &Plot {
+        let title = format!("{}: no segment with tracked features", r.name);
+        return xy::panel(
+            &Panel {
                 title: &title,
-                width: 480,
-                height: 360,
-                ..Plot::default()
+                size: FIG8_PANEL,
+                ..Panel::default()
             },
             &[],
         );
@@ -204,9 +212,9 @@ pub fn features_figure(r: &TrialResult) -> RgbImage {
     let dead_zone_px = r.dead_zone_px;
     let region = move |u_d: f64, u_t: f64| -> Option<Rgb<u8>> {
         Some(match control::vote(u_t as f32, u_d as f32, dead_zone_px) {
-            Vote::Left => Rgb([250, 222, 222]),
-            Vote::Right => Rgb([220, 230, 250]),
-            Vote::None => Rgb([236, 236, 236]),
+            Vote::Left => LEFT_SHADE,
+            Vote::Right => RIGHT_SHADE,
+            Vote::None => NONE_SHADE,
         })
     };
     let mut top = Vec::new();
@@ -223,27 +231,25 @@ pub fn features_figure(r: &TrialResult) -> RgbImage {
                 by_vote[vote_slot(f.vote)].push([d.frame as f64, f64::from(f.normalized)]);
             }
         }
-        let letter = ['A', 'B', 'C'][k.min(2)];
-        let title = format!("({letter}) SEGMENT {segment}: Y VS FRAME");
-        let series = vote_series(&by_vote, 2.5);
+        let letter = ['a', 'b', 'c'][k.min(2)];
+        let title = format!("({letter}) segment {segment}: y vs frame");
         let (f0, f1) = (
             rows.first().map_or(0.0, |d| d.frame as f64),
             rows.last().map_or(1.0, |d| d.frame as f64),
         );
-        top.push(plot::render(
-            &Plot {
+        top.push(xy::panel(
+            &Panel {
                 title: &title,
-                x_label: "REPLAY FRAME",
-                y_label: "NORMALIZED Y",
+                x_label: "Replay frame",
+                y_label: "Normalized y, eq. (1)",
+                size: FIG8_PANEL,
                 x_range: Some([f0 - 0.5, f1 + 0.5]),
                 y_range: Some([-1.5, 2.5]),
                 shade: Some(&band),
-                width: 480,
-                height: 360,
-                ..Plot::default()
+                ..Panel::default()
             },
-            &series,
-        ));
+            &vote_series(&by_vote, 3),
+        )?);
         let snapshot = fig8_snapshot(r, segment);
         let mut by_vote: [Vec<[f64; 2]>; 3] = Default::default();
         if let Some(d) = snapshot {
@@ -252,27 +258,100 @@ pub fn features_figure(r: &TrialResult) -> RgbImage {
             }
         }
         let title = format!(
-            "({letter}) FRAME {}: UT VS UD (PX)",
+            "({letter}) frame {}: decision space",
             snapshot.map_or(0, |d| d.frame)
         );
-        bottom.push(plot::render(
-            &Plot {
+        bottom.push(xy::panel(
+            &Panel {
                 title: &title,
-                x_label: "UD: MILESTONE X (PX)",
-                y_label: "UT (PX)",
+                x_label: "u_d: milestone x (px)",
+                y_label: "u_t: current x (px)",
+                size: FIG8_PANEL,
                 x_range: Some([-half, half]),
                 y_range: Some([-half, half]),
                 shade: Some(&region),
-                width: 480,
-                height: 360,
-                ..Plot::default()
+                ..Panel::default()
             },
-            &vote_series(&by_vote, 3.0),
-        ));
+            &vote_series(&by_vote, 4),
+        )?);
     }
     let columns = top.len();
     top.extend(bottom);
-    plot::tile(&top, columns)
+    Ok(xy::tile(&top, columns))
+}
+
+/// Figs. 6 and 9: the taught and the replayed ground-truth paths seen from above, with
+/// the locations of Fig. 8's segments (a, b, c) where the replay drove them.
+pub fn top_view_figure(r: &TrialResult) -> Result<RgbImage, ChartError> {
+    let teach: Vec<[f64; 2]> = r.taught.iter().map(|p| [p.x_m, p.y_m]).collect();
+    let replay: Vec<[f64; 2]> = r.replayed.iter().map(|p| [p.x_m, p.y_m]).collect();
+    let title = format!("{}: top view", r.name);
+    let locations = fig8_locations(r);
+    let letters: Vec<String> = locations
+        .iter()
+        .zip(["a", "b", "c"])
+        .map(|((segment, _), l)| format!("{l} (segment {segment})"))
+        .collect();
+    let marks: Vec<Mark> = locations
+        .iter()
+        .zip(&letters)
+        .map(|((_, at), text)| Mark {
+            at: *at,
+            text,
+            colour: xy::GREEN,
+        })
+        .collect();
+    xy::panel(
+        &Panel {
+            title: &title,
+            x_label: "x (m)",
+            y_label: "y (m)",
+            size: TOP_VIEW,
+            equal_aspect: true,
+            marks: &marks,
+            ..Panel::default()
+        },
+        &[
+            Series {
+                points: &teach,
+                colour: xy::BLUE,
+                label: "taught path",
+                style: Style::Line,
+            },
+            Series {
+                points: &replay,
+                colour: xy::RED,
+                label: "replayed path",
+                style: Style::Line,
+            },
+        ],
+    )
+}
+
+/// The error plot: distance from the replayed to the taught path vs distance
+/// travelled, with the paper's 0.2 m mark.
+pub fn error_figure(r: &TrialResult) -> Result<RgbImage, ChartError> {
+    let err: Vec<[f64; 2]> = r.errors.iter().map(|e| [e.distance_m, e.error_m]).collect();
+    let title = format!("{}: error vs distance", r.name);
+    xy::panel(
+        &Panel {
+            title: &title,
+            x_label: "Distance travelled (m)",
+            y_label: "Error (m)",
+            size: ERROR_PLOT,
+            horizontal: Some(Dashed {
+                at: &[0.2],
+                label: "0.2 m",
+            }),
+            ..Panel::default()
+        },
+        &[Series {
+            points: &err,
+            colour: xy::RED,
+            label: "distance to the taught path",
+            style: Style::Line,
+        }],
+    )
 }
 
 fn vote_slot(v: Vote) -> usize {
@@ -283,12 +362,12 @@ fn vote_slot(v: Vote) -> usize {
     }
 }
 
-fn vote_series(by_vote: &[Vec<[f64; 2]>; 3], radius: f64) -> [Series<'_>; 3] {
-    let labels = ["LEFT", "NONE", "RIGHT"];
-    let votes = [Vote::Left, Vote::None, Vote::Right];
+fn vote_series(by_vote: &[Vec<[f64; 2]>; 3], radius: u32) -> [Series<'_>; 3] {
+    let labels = ["turn left", "no vote", "turn right"];
+    let colours = [xy::RED, xy::GRAY, xy::BLUE];
     std::array::from_fn(|i| Series {
         points: &by_vote[i],
-        color: vote_color(votes[i]),
+        colour: colours[i],
         label: labels[i],
         style: Style::Dots(radius),
     })

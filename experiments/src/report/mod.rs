@@ -10,7 +10,7 @@
 //! half-written file that looks complete.
 //!
 //! - `trial`: one trial's directory ([`write_trial`], [`trial_md`], the CSVs).
-//! - `figures`: Figs. 5 and 8 from the replay's decisions.
+//! - `figures`: Figs. 5, 6/9, 8 and the error plot, drawn with [`crate::charts::xy`].
 //! - `summary`: the batch's table ([`summary_md`]).
 //! - `seeds`: the across-seeds table ([`seeds_md`]).
 
@@ -22,11 +22,14 @@ mod seeds;
 mod summary;
 mod trial;
 
-pub use figures::{features_figure, fig8_locations, fig8_segments, mse_figure, mse_series};
+pub use figures::{
+    error_figure, features_figure, fig8_locations, fig8_segments, mse_figure, mse_series,
+    top_view_figure,
+};
 pub(crate) use seeds::median_and_p90;
 pub use seeds::{SeedRuns, seeds_md};
 pub use summary::{SummaryRow, summary_md};
-pub use trial::{trajectory_csv, trial_md, write_png, write_trial, write_trial_with_recording};
+pub use trial::{trial_md, write_png, write_trial, write_trial_with_recording};
 
 /// Why results could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -41,6 +44,8 @@ pub enum ReportError {
     Encode { path: PathBuf, message: String },
     #[error(transparent)]
     Write(#[from] qualnav_files::WriteError),
+    #[error("figure: {0}")]
+    Chart(#[from] crate::charts::ChartError),
 }
 
 #[cfg(test)]

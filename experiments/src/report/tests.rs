@@ -1,13 +1,17 @@
 use std::path::Path;
 
-use image::Rgb;
+use image::{Rgb, RgbImage};
 use qualnav::control::{self, Vote};
 
-use super::figures::mse_axis_top;
+use super::figures::{
+    ERROR_PLOT, FIG8_PANEL, LEFT_SHADE, MSE_PANEL, NONE_SHADE, RIGHT_SHADE, TOP_VIEW,
+    mse_axis_top,
+};
 use super::seeds::median_and_p90;
 use super::*;
-use crate::metrics::PathMetrics;
-use crate::plot;
+use crate::charts::test_util::{assert_panel_text, count, dark};
+use crate::charts::xy;
+use crate::metrics::{ErrorSample, PathMetrics, PoseSample};
 use crate::runner::{
     DecisionRow, FeatureSample, Outcome, ReplaySummary, TeachSummary, TrialResult, WallTime,
 };
@@ -151,22 +155,32 @@ fn the_synthetic_features_vote_as_their_band_says() {
     assert!(f[2].normalized > 1.0);
 }
 
+/// Pixels of `img` in `rect` of colour `c`.
+fn pixels_of(img: &RgbImage, rect: (u32, u32, u32, u32), c: Rgb<u8>) -> usize {
+    count(img, rect, move |p| p == c.0)
+}
+
 #[test]
-fn mse_series_has_a_point_per_frame_and_the_milestones() {
+fn mse_figure_draws_the_mse_and_the_milestones_with_its_text() {
     let r = synthetic(4);
     let (points, milestones) = mse_series(&r);
     assert_eq!(points.len(), 40);
     assert_eq!(points[3], [3.0, 70.0]);
     assert_eq!(milestones, [9.0, 19.0, 29.0, 39.0]);
-    let img = mse_figure(&r);
+    let img = mse_figure(&r).unwrap();
     // One panel up to 8 milestones; the MSE's red line and gray milestone dashes.
-    assert_eq!(img.dimensions(), (1000, 400));
-    let red = img.pixels().filter(|p| **p == plot::RED).count();
-    let gray = img.pixels().filter(|p| **p == plot::GRAY).count();
+    let (w, h) = MSE_PANEL;
+    assert_eq!(img.dimensions(), (w, h));
+    assert_panel_text(&img, (0, 0, w, h));
+    let whole = (0, 0, w, h);
+    let red = pixels_of(&img, whole, xy::RED);
+    let gray = pixels_of(&img, whole, xy::GRAY);
     assert!(red > 500, "{red} red pixels");
-    assert!(gray > 4 * 60, "{gray} gray pixels: milestone marks missing");
-    // More than 8 milestones: a zoomed second panel.
-    assert_eq!(mse_figure(&synthetic(12)).dimensions(), (1000, 800));
+    assert!(gray > 4 * 100, "{gray} gray pixels: milestone marks missing");
+    // More than 8 milestones: a zoomed second panel, with its own text.
+    let two = mse_figure(&synthetic(12)).unwrap();
+    assert_eq!(two.dimensions(), (w, 2 * h));
+    assert_panel_text(&two, (0, h, w, h));
 }
 
 #[test]
@@ -179,29 +193,114 @@ fn a_single_spike_is_clipped_not_flattening_the_mse_axis() {
     assert!(!clipped && top >= 3.0, "{top}");
 }
 
+/// Of the pixels of colour `dot` in `rect`, how many have each background `shades`
+/// 9 px to their right (past the dot's edge).
+fn backgrounds(
+    img: &RgbImage,
+    rect: (u32, u32, u32, u32),
+    dot: Rgb<u8>,
+    shades: [Rgb<u8>; 3],
+) -> [usize; 3] {
+    let mut n = [0; 3];
+    for y in rect.1..rect.3 {
+        for x in rect.0..rect.2.saturating_sub(10) {
+            if *img.get_pixel(x, y) != dot {
+                continue;
+            }
+            let beside = *img.get_pixel(x + 9, y);
+            for (k, s) in shades.iter().enumerate() {
+                if beside == *s {
+                    n[k] += 1;
+                }
+            }
+        }
+    }
+    n
+}
+
 #[test]
 fn fig8_picks_three_spread_segments_and_draws_each_vote_in_its_band() {
     let r = synthetic(11);
     assert_eq!(fig8_segments(&r), [2, 5, 8]);
     assert_eq!(fig8_segments(&synthetic(2)), [0, 1]);
-    let img = features_figure(&r);
-    assert_eq!(img.dimensions(), (3 * 480, 2 * 360));
-    // Top-left panel: y axis [-1.5, 2.5] over the plot area (rows 40..310): each
-    // vote's dots lie in the band of its normalized coordinate.
-    let area_h = 360.0 - 40.0 - 50.0;
-    let row_of = |y: f64| (40.0 + (1.0 - (y + 1.5) / 4.0) * area_h).round() as u32;
-    let count = |color: Rgb<u8>, y: f64| {
-        let row = row_of(y);
-        (row - 3..=row + 3)
-            .flat_map(|py| (70..460).map(move |px| (px, py)))
-            .filter(|&(px, py)| *img.get_pixel(px, py) == color)
-            .count()
+    let img = features_figure(&r).unwrap();
+    let (w, h) = FIG8_PANEL;
+    assert_eq!(img.dimensions(), (3 * w, 2 * h));
+    for row in 0..2 {
+        for col in 0..3 {
+            assert_panel_text(&img, (col * w, row * h, w, h));
+        }
+    }
+    // Top row: each vote's dots lie on the band of eq. (1) that casts it.
+    let top = (0, 0, 3 * w, h);
+    let shades = [LEFT_SHADE, NONE_SHADE, RIGHT_SHADE];
+    let [l, n, r_] = backgrounds(&img, top, xy::RED, shades);
+    assert!(l > 100 && n == 0 && r_ == 0, "left votes: {l} {n} {r_}");
+    let [l, n, r_] = backgrounds(&img, top, xy::GRAY, shades);
+    assert!(n > 100 && l == 0 && r_ == 0, "no votes: {l} {n} {r_}");
+    let [l, n, r_] = backgrounds(&img, top, xy::BLUE, shades);
+    assert!(r_ > 100 && l == 0 && n == 0, "right votes: {l} {n} {r_}");
+}
+
+#[test]
+fn a_trial_without_tracked_features_still_gets_a_features_figure() {
+    let mut r = synthetic(3);
+    r.decisions.iter_mut().for_each(|d| d.features.clear());
+    let img = features_figure(&r).unwrap();
+    assert_eq!(img.dimensions(), FIG8_PANEL);
+    assert!(dark(&img, (FIG8_PANEL.0 / 4, 0, 3 * FIG8_PANEL.0 / 4, 50)) > 100);
+}
+
+/// [`synthetic`] with paths: taught along y = 0 for 4 m over the replay's time, replayed
+/// 0.1 m beside it.
+fn with_paths(mut r: TrialResult) -> TrialResult {
+    let end_s = r.decisions.last().map_or(1.0, |d| d.time_s);
+    let pose = |k: usize, y_m: f64| {
+        let t = k as f64 / 100.0;
+        PoseSample {
+            time_s: t * end_s,
+            x_m: 4.0 * t,
+            y_m,
+            z_m: 0.0,
+            yaw_deg: 0.0,
+        }
     };
-    assert!(count(plot::RED, -0.5) > 20, "left votes not at y = -0.5");
-    assert!(count(plot::GRAY, 0.5) > 20, "no votes not at y = 0.5");
-    assert!(count(plot::BLUE, 1.5) > 20, "right votes not at y = 1.5");
-    assert_eq!(count(plot::RED, 1.5), 0);
-    assert_eq!(count(plot::BLUE, -0.5), 0);
+    r.taught = (0..=100).map(|k| pose(k, 0.0)).collect();
+    r.replayed = (0..=100).map(|k| pose(k, 0.1)).collect();
+    r.errors = (0..=100)
+        .map(|k| ErrorSample {
+            time_s: k as f64 / 100.0 * end_s,
+            distance_m: 0.04 * k as f64,
+            error_m: 0.1 + 0.001 * k as f64,
+        })
+        .collect();
+    r
+}
+
+#[test]
+fn top_view_draws_both_paths_and_the_fig8_locations() {
+    let r = with_paths(synthetic(11));
+    assert_eq!(fig8_locations(&r).len(), 3);
+    let img = top_view_figure(&r).unwrap();
+    let (w, h) = TOP_VIEW;
+    assert_eq!(img.dimensions(), (w, h));
+    assert_panel_text(&img, (0, 0, w, h));
+    let whole = (0, 0, w, h);
+    assert!(pixels_of(&img, whole, xy::BLUE) > 500, "taught path");
+    assert!(pixels_of(&img, whole, xy::RED) > 500, "replayed path");
+    assert!(pixels_of(&img, whole, xy::GREEN) > 3 * 80, "locations a, b, c");
+}
+
+#[test]
+fn error_figure_draws_the_error_and_the_0_2_m_mark() {
+    let r = with_paths(synthetic(2));
+    let img = error_figure(&r).unwrap();
+    let (w, h) = ERROR_PLOT;
+    assert_eq!(img.dimensions(), (w, h));
+    assert_panel_text(&img, (0, 0, w, h));
+    let whole = (0, 0, w, h);
+    assert!(pixels_of(&img, whole, xy::RED) > 500, "error line");
+    assert!(pixels_of(&img, whole, xy::GRAY) > 300, "0.2 m mark");
 }
 
 #[test]
@@ -215,4 +314,13 @@ fn trial_summary_links_the_plots_and_the_recording() {
     for s in ["[`recording.rrd`](recording.rrd)", "rerun recording.rrd"] {
         assert!(md.contains(s), "summary lacks {s}:\n{md}");
     }
+}
+
+#[test]
+fn zz_dump_for_viewing() {
+    let r = with_paths(synthetic(11));
+    mse_figure(&synthetic(12)).unwrap().save("/tmp/fig-mse.png").unwrap();
+    features_figure(&r).unwrap().save("/tmp/fig-features.png").unwrap();
+    top_view_figure(&r).unwrap().save("/tmp/fig-top.png").unwrap();
+    error_figure(&r).unwrap().save("/tmp/fig-error.png").unwrap();
 }

@@ -4,57 +4,104 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use qualnav_files::write_atomic;
+use qualnav_files::{Fixed, write_atomic, write_csv_atomic};
+use serde::Serialize;
 
 use super::ReportError;
-use super::figures::{features_figure, fig8_locations, fig8_segments, mse_figure};
+use super::figures::{error_figure, features_figure, fig8_segments, mse_figure, top_view_figure};
 use super::markdown::{opt, share};
-use crate::plot::{self, Plot, Series, Style};
+use crate::metrics::{ErrorSample, PoseSample};
 use crate::runner::TrialResult;
 
-/// The trajectory CSV: one row per sample, `phase` = teach or replay; replay rows carry
-/// distance travelled and error.
-pub fn trajectory_csv(r: &TrialResult) -> String {
-    let mut s = String::from("phase,time_s,x_m,y_m,z_m,yaw_deg,distance_m,error_m\n");
-    for p in &r.taught {
-        let _ = writeln!(
-            s,
-            "teach,{:.4},{:.4},{:.4},{:.4},{:.3},,",
-            p.time_s, p.x_m, p.y_m, p.z_m, p.yaw_deg
-        );
-    }
-    for (p, e) in r.replayed.iter().zip(&r.errors) {
-        let _ = writeln!(
-            s,
-            "replay,{:.4},{:.4},{:.4},{:.4},{:.3},{:.4},{:.4}",
-            p.time_s, p.x_m, p.y_m, p.z_m, p.yaw_deg, e.distance_m, e.error_m
-        );
-    }
-    s
+/// A row of `trajectory.csv`: one pose sample, `phase` = teach or replay; replay rows
+/// carry the distance travelled and the error, teach rows leave them empty.
+#[derive(Serialize)]
+struct TrajectoryRow {
+    phase: &'static str,
+    time_s: Fixed<4>,
+    x_m: Fixed<4>,
+    y_m: Fixed<4>,
+    z_m: Fixed<4>,
+    yaw_deg: Fixed<3>,
+    distance_m: Option<Fixed<4>>,
+    error_m: Option<Fixed<4>>,
 }
 
-fn decisions_csv(r: &TrialResult) -> String {
-    let mut s = String::from(
-        "frame,time_s,segment,state,command,n_left,n_right,tracked,stored,mse_px2,milestone_frame\n",
-    );
-    for d in &r.decisions {
-        let _ = writeln!(
-            s,
-            "{},{:.4},{},{},{},{},{},{},{},{},{}",
-            d.frame,
-            d.time_s,
-            d.segment,
-            d.state,
-            d.command,
-            d.n_left,
-            d.n_right,
-            d.tracked,
-            d.stored,
-            d.mse_px2.map(|m| format!("{m:.3}")).unwrap_or_default(),
-            d.milestone_frame.map(|f| f.to_string()).unwrap_or_default()
-        );
-    }
-    s
+const TRAJECTORY_HEADER: &[&str] = &[
+    "phase",
+    "time_s",
+    "x_m",
+    "y_m",
+    "z_m",
+    "yaw_deg",
+    "distance_m",
+    "error_m",
+];
+
+fn trajectory_rows(r: &TrialResult) -> impl Iterator<Item = TrajectoryRow> + '_ {
+    let row = |phase, p: &PoseSample, e: Option<&ErrorSample>| TrajectoryRow {
+        phase,
+        time_s: Fixed(p.time_s),
+        x_m: Fixed(p.x_m),
+        y_m: Fixed(p.y_m),
+        z_m: Fixed(p.z_m),
+        yaw_deg: Fixed(p.yaw_deg),
+        distance_m: e.map(|e| Fixed(e.distance_m)),
+        error_m: e.map(|e| Fixed(e.error_m)),
+    };
+    let teach = r.taught.iter().map(move |p| row("teach", p, None));
+    let replay = r
+        .replayed
+        .iter()
+        .zip(&r.errors)
+        .map(move |(p, e)| row("replay", p, Some(e)));
+    teach.chain(replay)
+}
+
+/// A row of `decisions.csv`: the navigator on one replay frame.
+#[derive(Serialize)]
+struct DecisionCsvRow {
+    frame: u64,
+    time_s: Fixed<4>,
+    segment: usize,
+    state: &'static str,
+    command: &'static str,
+    n_left: usize,
+    n_right: usize,
+    tracked: usize,
+    stored: usize,
+    mse_px2: Option<Fixed<3>>,
+    milestone_frame: Option<u64>,
+}
+
+const DECISIONS_HEADER: &[&str] = &[
+    "frame",
+    "time_s",
+    "segment",
+    "state",
+    "command",
+    "n_left",
+    "n_right",
+    "tracked",
+    "stored",
+    "mse_px2",
+    "milestone_frame",
+];
+
+fn decision_rows(r: &TrialResult) -> impl Iterator<Item = DecisionCsvRow> + '_ {
+    r.decisions.iter().map(|d| DecisionCsvRow {
+        frame: d.frame,
+        time_s: Fixed(d.time_s),
+        segment: d.segment,
+        state: d.state,
+        command: d.command,
+        n_left: d.n_left,
+        n_right: d.n_right,
+        tracked: d.tracked,
+        stored: d.stored,
+        mse_px2: d.mse_px2.map(|m| Fixed(f64::from(m))),
+        milestone_frame: d.milestone_frame,
+    })
 }
 
 /// Encodes `img` as PNG and writes it atomically.
@@ -94,91 +141,23 @@ pub fn write_trial_with_recording(
         path: dir.to_path_buf(),
         source,
     })?;
-    let files: [(&str, String); 2] = [
-        ("trajectory.csv", trajectory_csv(r)),
-        ("decisions.csv", decisions_csv(r)),
+    let p = dir.join("trajectory.csv");
+    write_csv_atomic(&p, TRAJECTORY_HEADER, trajectory_rows(r))?;
+    written.push(p);
+    let p = dir.join("decisions.csv");
+    write_csv_atomic(&p, DECISIONS_HEADER, decision_rows(r))?;
+    written.push(p);
+    let figures = [
+        ("trajectory.png", top_view_figure(r)?),
+        ("error.png", error_figure(r)?),
+        ("mse.png", mse_figure(r)?),
+        ("features.png", features_figure(r)?),
     ];
-    for (name, text) in files {
+    for (name, img) in &figures {
         let p = dir.join(name);
-        write_atomic(&p, text.as_bytes())?;
+        write_png(&p, img)?;
         written.push(p);
     }
-    let teach: Vec<[f64; 2]> = r.taught.iter().map(|p| [p.x_m, p.y_m]).collect();
-    let replay: Vec<[f64; 2]> = r.replayed.iter().map(|p| [p.x_m, p.y_m]).collect();
-    let title = format!("{} TOP VIEW", r.name);
-    // The segments of Fig. 8 where the replay drove them, lettered as there.
-    let locations = fig8_locations(r);
-    let letters: Vec<String> = locations
-        .iter()
-        .zip(["A", "B", "C"])
-        .map(|((segment, _), l)| format!("{l} ({segment})"))
-        .collect();
-    let marks: Vec<plot::Annotation> = locations
-        .iter()
-        .zip(&letters)
-        .map(|((_, at), text)| plot::Annotation {
-            at: *at,
-            text,
-            color: plot::GREEN,
-        })
-        .collect();
-    let top = plot::render(
-        &Plot {
-            title: &title,
-            x_label: "X (M)",
-            y_label: "Y (M)",
-            equal_aspect: true,
-            annotations: &marks,
-            width: 800,
-            height: 640,
-            ..Plot::default()
-        },
-        &[
-            Series {
-                points: &teach,
-                color: plot::BLUE,
-                label: "TEACH",
-                style: Style::Line,
-            },
-            Series {
-                points: &replay,
-                color: plot::RED,
-                label: "REPLAY",
-                style: Style::Line,
-            },
-        ],
-    );
-    let p = dir.join("trajectory.png");
-    write_png(&p, &top)?;
-    written.push(p);
-    let err: Vec<[f64; 2]> = r.errors.iter().map(|e| [e.distance_m, e.error_m]).collect();
-    let title = format!("{} ERROR VS DISTANCE", r.name);
-    let ep = plot::render(
-        &Plot {
-            title: &title,
-            x_label: "DISTANCE TRAVELLED (M)",
-            y_label: "ERROR (M)",
-            reference_y: Some(0.2),
-            width: 800,
-            height: 400,
-            ..Plot::default()
-        },
-        &[Series {
-            points: &err,
-            color: plot::RED,
-            label: "DISTANCE TO TAUGHT PATH",
-            style: Style::Line,
-        }],
-    );
-    let p = dir.join("error.png");
-    write_png(&p, &ep)?;
-    written.push(p);
-    let p = dir.join("mse.png");
-    write_png(&p, &mse_figure(r))?;
-    written.push(p);
-    let p = dir.join("features.png");
-    write_png(&p, &features_figure(r))?;
-    written.push(p);
     let p = dir.join("summary.md");
     write_atomic(&p, trial_md(r, recording).as_bytes())?;
     written.push(p);
@@ -283,4 +262,51 @@ pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use qualnav_files::header_of;
+
+    #[test]
+    fn csv_headers_name_the_record_fields() {
+        let pose = PoseSample {
+            time_s: 0.0,
+            x_m: 0.0,
+            y_m: 0.0,
+            z_m: 0.0,
+            yaw_deg: 0.0,
+        };
+        let error = ErrorSample {
+            time_s: 0.0,
+            distance_m: 0.0,
+            error_m: 0.0,
+        };
+        let r = TrajectoryRow {
+            phase: "teach",
+            time_s: Fixed(pose.time_s),
+            x_m: Fixed(pose.x_m),
+            y_m: Fixed(pose.y_m),
+            z_m: Fixed(pose.z_m),
+            yaw_deg: Fixed(pose.yaw_deg),
+            distance_m: Some(Fixed(error.distance_m)),
+            error_m: None,
+        };
+        assert_eq!(header_of(&r), TRAJECTORY_HEADER);
+        let d = DecisionCsvRow {
+            frame: 0,
+            time_s: Fixed(0.0),
+            segment: 0,
+            state: "driving",
+            command: "straight",
+            n_left: 0,
+            n_right: 0,
+            tracked: 0,
+            stored: 0,
+            mse_px2: None,
+            milestone_frame: None,
+        };
+        assert_eq!(header_of(&d), DECISIONS_HEADER);
+    }
 }
