@@ -87,6 +87,7 @@ pub fn run(args: Args) -> Result<()> {
     crate::interrupt::remove_temporaries_on_signal();
     // Without --frames (and without the robot) fail before the route is checked.
     args.frames.dir()?;
+    let config = config.for_recorded_frames();
     let mut replayer = Replayer::new(route, config).context("cannot replay this route")?;
     let mut frames = args.frames.open()?;
     let mut rows = Vec::new();

@@ -128,6 +128,14 @@ impl RobotArgs {
         Ok(robot)
     }
 
+    /// Whether `--camera` names a directory of recorded frames (not a live camera).
+    fn plays_recorded_frames(&self) -> bool {
+        self.camera
+            .as_deref()
+            .and_then(|arg| CameraSpec::parse(arg, self.camera_fps).ok())
+            .is_some_and(|spec| matches!(spec, CameraSpec::Frames { .. }))
+    }
+
     /// Opens the camera on its own thread behind the frame watchdog.
     fn camera(&self, stop: &StopSignal) -> Result<TimedCamera> {
         let arg = self.camera.as_deref().context(
@@ -292,6 +300,12 @@ fn print_decision(out: &mut impl Write, d: &Decision, robot: &P3at) {
 /// Replays a route on the robot, printing state and votes per frame.
 pub fn replay(robot_args: &RobotArgs, route: Route, config: ReplayConfig) -> Result<()> {
     let stop = safety::ctrl_c_signal()?;
+    // A directory of frames plays at its own rate, not at the robot's speed.
+    let config = if robot_args.plays_recorded_frames() {
+        config.for_recorded_frames()
+    } else {
+        config
+    };
     let mut replayer = Replayer::new(route, config)?;
     let mut camera = robot_args.camera(&stop)?;
     let robot = robot_args.connect()?;

@@ -66,12 +66,8 @@ fn run(
     frames: &[Frame],
     mut edit: impl FnMut(usize, usize, &mut GrayImage, &[qualnav::replay::FeatureDecision]),
 ) -> (Vec<MilestoneEvent>, ReplayState) {
-    // The frames were recorded at one speed: the replayer must not believe it slowed
-    // down for the final approach.
-    let config = ReplayConfig {
-        final_approach_speed_fraction: 1.0,
-        ..config
-    };
+    // The frames were recorded at one speed and do not follow the commands.
+    let config = config.for_recorded_frames();
     let mut replayer = Replayer::new(route.clone(), config).unwrap();
     let mut milestones = Vec::new();
     let mut features = Vec::new();

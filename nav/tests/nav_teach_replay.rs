@@ -34,7 +34,9 @@ fn fixture() -> &'static Fixture {
 }
 
 fn replay(frames: &[Frame]) -> Vec<Decision> {
-    let mut replayer = Replayer::new(fixture().route.clone(), ReplayConfig::default()).unwrap();
+    // The frames were rendered beforehand and do not follow the commands.
+    let config = ReplayConfig::default().for_recorded_frames();
+    let mut replayer = Replayer::new(fixture().route.clone(), config).unwrap();
     frames.iter().map(|f| replayer.step(f).unwrap()).collect()
 }
 

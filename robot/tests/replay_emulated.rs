@@ -130,7 +130,7 @@ fn teach_then_replay_on_the_emulated_robot_follows_the_route() {
     let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let mut camera = timed(&replay_dir);
     let segments = route.segments.len();
-    let mut replayer = Replayer::new(route, ReplayConfig::default()).unwrap();
+    let mut replayer = Replayer::new(route, ReplayConfig::default().for_recorded_frames()).unwrap();
     let mut driving_frames = 0;
     let report = run::replay(
         robot,
@@ -183,7 +183,7 @@ fn the_robot_is_left_safe_when_the_camera_stream_ends_early() {
     let rig = tcp_rig(EmulatorConfig::default());
     let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let mut camera = timed(tmp.path());
-    let mut replayer = Replayer::new(route, ReplayConfig::default()).unwrap();
+    let mut replayer = Replayer::new(route, ReplayConfig::default().for_recorded_frames()).unwrap();
     let report = run::replay(
         robot,
         &mut camera,
@@ -241,7 +241,8 @@ fn the_robot_is_left_safe_when_the_camera_fails_or_hangs() {
             StopSignal::new(),
         )
         .unwrap();
-        let mut replayer = Replayer::new(route.clone(), ReplayConfig::default()).unwrap();
+        let mut replayer =
+            Replayer::new(route.clone(), ReplayConfig::default().for_recorded_frames()).unwrap();
         let err = run::replay(
             robot,
             &mut camera,
@@ -305,7 +306,7 @@ fn ctrl_c_during_replay_stops_and_closes() {
     let rig = tcp_rig(EmulatorConfig::default());
     let robot = P3at::connect(&rig.spec, patient_driver()).unwrap();
     let mut camera = timed(tmp.path());
-    let mut replayer = Replayer::new(route, ReplayConfig::default()).unwrap();
+    let mut replayer = Replayer::new(route, ReplayConfig::default().for_recorded_frames()).unwrap();
     let stop = StopSignal::new();
     // Ctrl-C comes from another thread (the signal handler's) while the robot drives:
     // here at the 10th frame, which waits until the stop is raised, so the run must

@@ -217,6 +217,18 @@ fn positive(name: &str, value: f64) -> Result<(), ReplayError> {
 }
 
 impl ReplayConfig {
+    /// This configuration for frames that were recorded beforehand (image files, a
+    /// directory played at its own frame rate): they arrive at the pace they were taken
+    /// whatever the replay commands, so the final approach is off. Slowing down there
+    /// would only make the milestone guard, which expects the slower progress, wait past
+    /// the frames that show the last milestone.
+    pub fn for_recorded_frames(self) -> Self {
+        Self {
+            final_approach_speed_fraction: 1.0,
+            ..self
+        }
+    }
+
     /// Checks every field for replaying `route` (whose segments `taught_segments`, when
     /// given, must match); [`Replayer::new`](super::Replayer::new) calls it. The error
     /// names the first offending field.
