@@ -22,8 +22,8 @@ fn style(template: &str) -> ProgressStyle {
 /// A bar on stderr counting `len` `unit`s, `done` of them before it starts (they do not
 /// count towards its rate, so the ETA is for what is left).
 pub fn counter(len: u64, done: u64, unit: &str) -> ProgressBar {
-    let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr())
-        .with_position(done);
+    let bar =
+        ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr()).with_position(done);
     bar.set_style(style(&format!(
         "{{bar:30}} {{pos}}/{{len}} {unit}, {{msg}} [{{elapsed_precise}}, ETA {{eta}}]"
     )));
@@ -71,9 +71,7 @@ impl TrialBars {
         let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
         let batch = (count > 1).then(|| {
             let bar = multi.add(ProgressBar::new(count as u64 * TRIAL_STEPS));
-            bar.set_style(style(
-                "{bar:30} trial {msg} [{elapsed_precise}, ETA {eta}]",
-            ));
+            bar.set_style(style("{bar:30} trial {msg} [{elapsed_precise}, ETA {eta}]"));
             bar
         });
         let trial = multi.add(ProgressBar::new(TRIAL_STEPS));

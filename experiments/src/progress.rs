@@ -36,7 +36,11 @@ impl Progress {
 
 /// How long the simulated person takes to drive `waypoints_m`: each leg at
 /// `forward_mps`, each change of heading turned in place at `turn_rate_dps`.
-pub(crate) fn teach_duration_s(waypoints_m: &[[f64; 2]], forward_mps: f64, turn_rate_dps: f64) -> f64 {
+pub(crate) fn teach_duration_s(
+    waypoints_m: &[[f64; 2]],
+    forward_mps: f64,
+    turn_rate_dps: f64,
+) -> f64 {
     let legs: Vec<([f64; 2], f64)> = waypoints_m
         .windows(2)
         .map(|w| {

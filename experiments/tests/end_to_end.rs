@@ -149,7 +149,7 @@ fn tiny_trial_replays_to_the_end_of_the_taught_path_with_small_error() {
     let png = image::open(trial_dir.join("trajectory.png"))
         .unwrap()
         .to_rgb8();
-    assert_eq!(png.dimensions(), (800, 640));
+    assert_eq!(png.dimensions(), report::TOP_VIEW);
     // Fig. 5: one MSE point per replay frame, a milestone mark per milestone reached.
     let (mse, milestones) = report::mse_series(&result);
     assert_eq!(mse.len() as u64, result.replay.frames);
@@ -171,7 +171,9 @@ fn tiny_trial_replays_to_the_end_of_the_taught_path_with_small_error() {
     let features = image::open(trial_dir.join("features.png"))
         .unwrap()
         .to_rgb8();
-    assert_eq!(features.dimensions(), (3 * 480, 2 * 360));
+    // Three segments across, their y-vs-frame panels above their decision spaces.
+    let (w, h) = report::FIG8_PANEL;
+    assert_eq!(features.dimensions(), (3 * w, 2 * h));
     let summary = report::summary_md(&[SummaryRow::Ran(&result)], false, 1.0, &result.adapter);
     assert!(
         summary.contains("| [tiny](tiny/summary.md) |") && summary.contains("**finished**"),

@@ -61,15 +61,13 @@ pub fn write_csv_atomic<R: Serialize>(
     rows: impl IntoIterator<Item = R>,
 ) -> Result<(), WriteError> {
     let mut staged = Staged::begin(path)?;
-    write_rows(staged.file(), header, rows).map_err(|e| {
-        WriteError::Io {
-            path: path.to_path_buf(),
-            action: "write",
-            source: match e.into_kind() {
-                csv::ErrorKind::Io(io) => io,
-                other => std::io::Error::other(format!("{other:?}")),
-            },
-        }
+    write_rows(staged.file(), header, rows).map_err(|e| WriteError::Io {
+        path: path.to_path_buf(),
+        action: "write",
+        source: match e.into_kind() {
+            csv::ErrorKind::Io(io) => io,
+            other => std::io::Error::other(format!("{other:?}")),
+        },
     })?;
     staged.commit()
 }

@@ -17,8 +17,8 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use super::{
     ACCENT, AXIS_LABEL_PX, Area, ChartError, GRID, INK, LABEL_GAP, MARGIN, MUTED, NOTE_PX, SIZE,
     TICK_PX, draw_axis_descs, draw_header, draw_text, draw_tick_labels, draw_x_categories,
-    header_height, layout_x_categories, render, text_style, text_width, tick_labels,
-    x_area_height, y_area_width,
+    header_height, layout_x_categories, render, text_style, text_width, tick_labels, x_area_height,
+    y_area_width,
 };
 
 /// The `z` of a two-sided 95 % interval.

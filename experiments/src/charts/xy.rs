@@ -15,9 +15,9 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::{
-    Area, ChartError, GRID, INK, MARGIN, NOTE_PX, TICK_PX, draw_axis_descs, draw_header,
-    draw_text, draw_tick_labels, header_height, render, text_style, text_width, tick_labels,
-    x_area_height, y_area_width,
+    Area, ChartError, GRID, INK, MARGIN, NOTE_PX, TICK_PX, draw_axis_descs, draw_header, draw_text,
+    draw_tick_labels, header_height, render, text_style, text_width, tick_labels, x_area_height,
+    y_area_width,
 };
 
 /// Series colours: teach and turn-right votes.
@@ -228,11 +228,17 @@ fn draw_panel(root: &Area<'_>, panel: &Panel, series: &[Series]) -> Result<(), C
     let y_ticks = ticks(y, plot.1.end - plot.1.start, Y_TICK_PX);
     for &v in &x_ticks {
         let px = at([v, y[0]]).0;
-        root.draw(&PathElement::new(vec![(px, plot.1.start), (px, plot.1.end)], GRID))?;
+        root.draw(&PathElement::new(
+            vec![(px, plot.1.start), (px, plot.1.end)],
+            GRID,
+        ))?;
     }
     for &v in &y_ticks {
         let py = at([x[0], v]).1;
-        root.draw(&PathElement::new(vec![(plot.0.start, py), (plot.0.end, py)], GRID))?;
+        root.draw(&PathElement::new(
+            vec![(plot.0.start, py), (plot.0.end, py)],
+            GRID,
+        ))?;
     }
     let dash = |a: (i32, i32), b: (i32, i32)| {
         DashedPathElement::new(vec![a, b], 6, 4, rgb(GRAY).stroke_width(1))
@@ -248,18 +254,25 @@ fn draw_panel(root: &Area<'_>, panel: &Panel, series: &[Series]) -> Result<(), C
     for s in series {
         draw_series(root, s, &at)?;
     }
-    // Labels alternate above and below their points, so neighbours do not collide.
-    let above = text_style(NOTE_PX, INK).pos(Pos::new(HPos::Left, VPos::Bottom));
-    let below = text_style(NOTE_PX, INK).pos(Pos::new(HPos::Left, VPos::Top));
+    // Labels alternate above and below their points, so neighbours do not collide, and
+    // run towards the middle of the plot, so that none is cut at its edge.
+    let mid_x = (plot.0.start + plot.0.end) / 2;
     for (i, m) in panel.marks.iter().enumerate() {
         let (px, py) = at(m.at);
         root.draw(&Circle::new((px, py), 7, rgb(m.colour).filled()))?;
         root.draw(&Circle::new((px, py), 7, INK.stroke_width(1)))?;
-        if i % 2 == 0 {
-            draw_text(root, m.text, (px + 9, py - 6), &above)?;
+        let (h, tx) = if px > mid_x {
+            (HPos::Right, px - 9)
         } else {
-            draw_text(root, m.text, (px + 9, py + 6), &below)?;
-        }
+            (HPos::Left, px + 9)
+        };
+        let (v, ty) = if i % 2 == 0 {
+            (VPos::Bottom, py - 6)
+        } else {
+            (VPos::Top, py + 6)
+        };
+        let style = text_style(NOTE_PX, INK).pos(Pos::new(h, v));
+        draw_text(root, m.text, (tx, ty), &style)?;
     }
     root.draw(&Rectangle::new(
         [(plot.0.start, plot.1.start), (plot.0.end, plot.1.end)],
@@ -268,13 +281,19 @@ fn draw_panel(root: &Area<'_>, panel: &Panel, series: &[Series]) -> Result<(), C
     let mut x_labels = Vec::new();
     for (&v, l) in x_ticks.iter().zip(tick_labels(&x_ticks)) {
         let px = at([v, y[0]]).0;
-        root.draw(&PathElement::new(vec![(px, plot.1.end), (px, plot.1.end + 5)], INK))?;
+        root.draw(&PathElement::new(
+            vec![(px, plot.1.end), (px, plot.1.end + 5)],
+            INK,
+        ))?;
         x_labels.push((px, l));
     }
     let mut y_labels = Vec::new();
     for (&v, l) in y_ticks.iter().zip(tick_labels(&y_ticks)) {
         let py = at([x[0], v]).1;
-        root.draw(&PathElement::new(vec![(plot.0.start - 5, py), (plot.0.start, py)], INK))?;
+        root.draw(&PathElement::new(
+            vec![(plot.0.start - 5, py), (plot.0.start, py)],
+            INK,
+        ))?;
         y_labels.push((py, l));
     }
     draw_tick_labels(root, &plot, &x_labels, &y_labels)?;
@@ -302,13 +321,21 @@ fn draw_series(
                 let path: Vec<(i32, i32)> = run.iter().map(|&p| at(p)).collect();
                 if path.len() == 1 {
                     root.draw(&Circle::new(path[0], 2, colour.filled()))?;
-                } else {
-                    root.draw(&PathElement::new(path, colour.stroke_width(2)))?;
+                }
+                // Segment by segment: plotters joins a thick polyline's segments with
+                // unlimited miters, which at a sharp spike (an MSE peak one frame wide)
+                // reach far beyond the plot.
+                for pair in path.windows(2).filter(|w| w[0] != w[1]) {
+                    root.draw(&PathElement::new(pair.to_vec(), colour.stroke_width(2)))?;
                 }
             }
         }
         Style::Dots(radius) => {
-            for &p in s.points.iter().filter(|p| p[0].is_finite() && p[1].is_finite()) {
+            for &p in s
+                .points
+                .iter()
+                .filter(|p| p[0].is_finite() && p[1].is_finite())
+            {
                 root.draw(&Circle::new(at(p), radius, colour.filled()))?;
             }
         }

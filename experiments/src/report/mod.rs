@@ -23,8 +23,8 @@ mod summary;
 mod trial;
 
 pub use figures::{
-    error_figure, features_figure, fig8_locations, fig8_segments, mse_figure, mse_series,
-    top_view_figure,
+    FIG8_PANEL, TOP_VIEW, error_figure, features_figure, fig8_locations, fig8_segments, mse_figure,
+    mse_series, top_view_figure,
 };
 pub(crate) use seeds::median_and_p90;
 pub use seeds::{SeedRuns, seeds_md};

@@ -4,8 +4,7 @@ use image::{Rgb, RgbImage};
 use qualnav::control::{self, Vote};
 
 use super::figures::{
-    ERROR_PLOT, FIG8_PANEL, LEFT_SHADE, MSE_PANEL, NONE_SHADE, RIGHT_SHADE, TOP_VIEW,
-    mse_axis_top,
+    ERROR_PLOT, FIG8_PANEL, LEFT_SHADE, MSE_PANEL, NONE_SHADE, RIGHT_SHADE, TOP_VIEW, mse_axis_top,
 };
 use super::seeds::median_and_p90;
 use super::*;
@@ -176,7 +175,10 @@ fn mse_figure_draws_the_mse_and_the_milestones_with_its_text() {
     let red = pixels_of(&img, whole, xy::RED);
     let gray = pixels_of(&img, whole, xy::GRAY);
     assert!(red > 500, "{red} red pixels");
-    assert!(gray > 4 * 100, "{gray} gray pixels: milestone marks missing");
+    assert!(
+        gray > 4 * 100,
+        "{gray} gray pixels: milestone marks missing"
+    );
     // More than 8 milestones: a zoomed second panel, with its own text.
     let two = mse_figure(&synthetic(12)).unwrap();
     assert_eq!(two.dimensions(), (w, 2 * h));
@@ -288,7 +290,10 @@ fn top_view_draws_both_paths_and_the_fig8_locations() {
     let whole = (0, 0, w, h);
     assert!(pixels_of(&img, whole, xy::BLUE) > 500, "taught path");
     assert!(pixels_of(&img, whole, xy::RED) > 500, "replayed path");
-    assert!(pixels_of(&img, whole, xy::GREEN) > 3 * 80, "locations a, b, c");
+    assert!(
+        pixels_of(&img, whole, xy::GREEN) > 3 * 80,
+        "locations a, b, c"
+    );
 }
 
 #[test]
@@ -319,8 +324,20 @@ fn trial_summary_links_the_plots_and_the_recording() {
 #[test]
 fn zz_dump_for_viewing() {
     let r = with_paths(synthetic(11));
-    mse_figure(&synthetic(12)).unwrap().save("/tmp/fig-mse.png").unwrap();
-    features_figure(&r).unwrap().save("/tmp/fig-features.png").unwrap();
-    top_view_figure(&r).unwrap().save("/tmp/fig-top.png").unwrap();
-    error_figure(&r).unwrap().save("/tmp/fig-error.png").unwrap();
+    mse_figure(&synthetic(12))
+        .unwrap()
+        .save("/tmp/fig-mse.png")
+        .unwrap();
+    features_figure(&r)
+        .unwrap()
+        .save("/tmp/fig-features.png")
+        .unwrap();
+    top_view_figure(&r)
+        .unwrap()
+        .save("/tmp/fig-top.png")
+        .unwrap();
+    error_figure(&r)
+        .unwrap()
+        .save("/tmp/fig-error.png")
+        .unwrap();
 }

@@ -6,10 +6,9 @@ use plotters::prelude::*;
 
 use super::{draw_empty, draw_no_runs};
 use crate::charts::{
-    DESC_PX, x_area_height, y_area_width,
-    ACCENT, ChartError, GRID, HIGHLIGHT, INK, LABEL_GAP, MARGIN, SIZE, TICK_PX, draw_axis_descs,
-    draw_header, draw_tick_labels, draw_x_categories, header_height, layout_x_categories, render,
-    text_style, text_width, tick_labels,
+    ACCENT, ChartError, DESC_PX, GRID, HIGHLIGHT, INK, LABEL_GAP, MARGIN, SIZE, TICK_PX,
+    draw_axis_descs, draw_header, draw_tick_labels, draw_x_categories, header_height,
+    layout_x_categories, render, text_style, text_width, tick_labels, x_area_height, y_area_width,
 };
 
 /// The median of `values` (not empty, no NaN).

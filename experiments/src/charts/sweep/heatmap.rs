@@ -6,11 +6,10 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::draw_empty;
 use crate::charts::{
-    x_area_height, y_area_width,
     AXIS_LABEL_PX, Area, ChartError, INK, LABEL_GAP, MARGIN, MAX_LABEL_PX, NO_DATA, NOTE_PX, SIZE,
     TICK_PX, draw_axis_descs, draw_header, draw_text, draw_tick_labels, draw_x_categories,
     fit_text, header_height, layout_x_categories, render, text_colour_on, text_style, text_width,
-    viridis,
+    viridis, x_area_height, y_area_width,
 };
 
 /// Heatmap of the success rate over two axes.
