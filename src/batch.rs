@@ -22,20 +22,25 @@ use qualnav_scenes::Scene;
 #[cfg(feature = "rerun")]
 const RERUN_HELP: &str = "
 Rerun recordings (--rerun): the whole trial on simulated time, teaching on the timelines
-teach_time / teach_frame, the replay on replay_time / replay_frame (pick one in the
-viewer). In 3D (world/...): the scene's ground and objects, the waypoints, the
-ground-truth robot pose (world/teach/robot, world/replay/robot), the taught path
-(world/taught_path) and the replayed path; the camera image of each frame
-(teach/camera/image, replay/camera/image) with the features coloured by their vote (turn
-left red, turn right blue, no vote gray, lost yellow), lines to their milestone-image
-positions and, at segment starts, the milestone positions (green); scalars over time:
-N_L, N_R (replay/votes), tracked and stored features, MSE against the milestone
-(replay/mse_px2), segment, command (turn rate, forward speed) and the distance to the
-taught path (replay/error_m); events (milestones, acquisitions, state changes) and the
-trial's summary. --rerun-every N logs the image and features only every N-th frame (and
-at segment starts); a 320x240 image is 77 kB a frame before compression.
+teach_time / teach_frame, the replay on replay_time / replay_frame. In 3D (world/...): the
+scene's ground and objects, the waypoints, the ground-truth robot pose (world/teach/robot,
+world/replay/robot), the taught path (world/taught_path) and the replayed path; the camera
+image of each frame (teach/camera/image, replay/camera/image; gray JPEG, about 8 kB a
+320x240 frame) with the features coloured by their vote (turn left red, turn right blue,
+no vote gray, lost yellow), lines to their milestone-image positions and, at segment
+starts, the milestone positions (green); on the replay's timelines also the milestone
+image the replay is heading for (replay/milestone_view, the segment's last teaching
+frame, with the same features in the same colours) and where the teacher took it
+(world/milestone/robot); scalars over time: N_L, N_R (replay/votes), tracked and stored
+features, MSE against the milestone (replay/mse_px2) with the milestones marked
+(replay/milestones), eq. (1)'s y per feature (replay/y/<feature>), segment, command (turn
+rate, forward speed) and the distance to the taught path (replay/error_m); events
+(milestones, acquisitions, state changes) and the trial's summary. --rerun-every N logs
+the images and features only every N-th frame (and at segment starts).
 Open a recording with `rerun FILE.rrd` (the viewer: `pip install rerun-sdk==0.36.3`, the
-version the recordings are written with).";
+version the recordings are written with): it opens on a layout for the replay, on
+replay_frame: the 3D world, the milestone image and the replay camera side by side, and
+the plots of Figs. 5 and 8.";
 #[cfg(not(feature = "rerun"))]
 const RERUN_HELP: &str = "
 Built without the `rerun` feature: no Rerun recordings (build with `--features rerun`).";
@@ -477,7 +482,10 @@ pub fn run_single(args: RunArgs) -> anyhow::Result<()> {
     #[cfg(not(feature = "rerun"))]
     let plan = RerunPlan::default();
     let mut bars = TrialBars::new(1);
-    bars.start(0, &format!("{} ({} m)", spec.name, format_len(&spec, args.quick)));
+    bars.start(
+        0,
+        &format!("{} ({} m)", spec.name, format_len(&spec, args.quick)),
+    );
     let result = run_one_trial(
         &spec, &scene, &spec.name, &args.out, args.quick, &plan, &bars,
     );

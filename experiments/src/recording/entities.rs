@@ -4,7 +4,7 @@
 use qualnav::control::Vote;
 use qualnav::drive::Frame;
 use qualnav::klt::Point;
-use qualnav::replay::{Decision, ReplayState};
+use qualnav::replay::Decision;
 use qualnav::route::Route;
 use qualnav::teach::TeachStep;
 use qualnav_scenes::Scene;
@@ -15,17 +15,19 @@ use crate::metrics::{ErrorSample, Polyline, PoseSample};
 use crate::runner::TrialObserver;
 use crate::spec::TrialSpec;
 
-/// Annotation classes of `replay/camera/features`.
-const CLASS_NO_VOTE: u16 = 0;
-const CLASS_LEFT: u16 = 1;
-const CLASS_RIGHT: u16 = 2;
-const CLASS_LOST: u16 = 3;
-const CLASS_MILESTONE: u16 = 4;
+/// Annotation classes of the features in `replay/camera` and `replay/milestone_view`
+/// (the context is logged on `replay`, so both views share the legend and colours).
+pub(super) const CLASS_NO_VOTE: u16 = 0;
+pub(super) const CLASS_LEFT: u16 = 1;
+pub(super) const CLASS_RIGHT: u16 = 2;
+pub(super) const CLASS_LOST: u16 = 3;
+pub(super) const CLASS_MILESTONE: u16 = 4;
+pub(super) const CLASS_UNTRACKED: u16 = 5;
 
 /// Trajectories in the 3D view keep a point every this many metres.
 const PATH_SPACING_M: f32 = 0.02;
 
-fn class_of(vote: Vote) -> u16 {
+pub(super) fn class_of(vote: Vote) -> u16 {
     match vote {
         Vote::Left => CLASS_LEFT,
         Vote::Right => CLASS_RIGHT,
@@ -35,14 +37,14 @@ fn class_of(vote: Vote) -> u16 {
 
 /// Image-space position for Rerun: its pixel (0, 0) covers [0, 1)², the tracker's pixel
 /// centres are at integer coordinates.
-fn pixel(p: Point) -> [f32; 2] {
+pub(super) fn pixel(p: Point) -> [f32; 2] {
     [p.x + 0.5, p.y + 0.5]
 }
 
 /// A growing polyline, thinned to [`PATH_SPACING_M`].
 #[derive(Default)]
 pub(super) struct Path3 {
-    points: Vec<[f32; 3]>,
+    pub(super) points: Vec<[f32; 3]>,
 }
 
 impl Path3 {
@@ -57,29 +59,23 @@ impl Path3 {
     }
 }
 
-/// Per-phase state.
-#[derive(Default)]
-pub(super) struct ReplayTrack {
-    segment: Option<usize>,
-    state: Option<ReplayState>,
-    /// Tracked feature positions of the previous frame (index, position), for "lost".
-    previous: Vec<(usize, Point)>,
-    path: Path3,
-}
-
 impl Recorder {
     pub(super) fn log_static_setup(&mut self) {
         self.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
         let p3at = P3atConfig::default();
         let body_height_m = (p3at.body_top_m - p3at.ground_clearance_m) as f32;
-        for phase in ["teach", "replay"] {
-            let color = if phase == "teach" {
-                rerun::Color::from_rgb(31, 90, 200)
-            } else {
-                rerun::Color::from_rgb(210, 40, 40)
-            };
+        // `world/milestone/robot`: where the teacher stood when it took the milestone
+        // image the replay is heading for (the teach colour, half transparent).
+        for (robot, color) in [
+            ("teach", taught_colour()),
+            ("replay", replayed_colour()),
+            (
+                "milestone",
+                rerun::Color::from_unmultiplied_rgba(31, 90, 200, 110),
+            ),
+        ] {
             self.log_static(
-                &format!("world/{phase}/robot/body"),
+                &format!("world/{robot}/robot/body"),
                 &rerun::Boxes3D::from_centers_and_sizes(
                     [[
                         0.0,
@@ -95,13 +91,13 @@ impl Recorder {
                 .with_colors([color]),
             );
             self.log_static(
-                &format!("world/{phase}/robot/heading"),
+                &format!("world/{robot}/robot/heading"),
                 &rerun::Arrows3D::from_vectors([[0.5, 0.0, 0.0]])
                     .with_origins([[0.0, 0.0, p3at.body_top_m as f32]])
                     .with_colors([color]),
             );
         }
-        let classes: [(u16, &str, rerun::Rgba32); 5] = [
+        let classes: [(u16, &str, rerun::Rgba32); 6] = [
             (
                 CLASS_NO_VOTE,
                 "no vote",
@@ -123,17 +119,59 @@ impl Recorder {
                 "milestone position",
                 rerun::Rgba32::from_rgb(40, 200, 80),
             ),
+            (
+                CLASS_UNTRACKED,
+                "stored, not tracked now",
+                rerun::Rgba32::from_rgb(90, 90, 90),
+            ),
         ];
-        self.log_static("replay/camera", &rerun::AnnotationContext::new(classes));
+        self.log_static("replay", &rerun::AnnotationContext::new(classes));
+        self.log_series_styles();
+    }
+
+    /// Names, colours and markers of the time series (the default blueprint's plots).
+    fn log_series_styles(&mut self) {
+        let line = |name: &str, color: rerun::Color| {
+            rerun::SeriesLines::new()
+                .with_names([name])
+                .with_colors([color])
+        };
+        let red = rerun::Color::from_rgb(230, 40, 40);
+        let blue = rerun::Color::from_rgb(40, 110, 240);
+        let gray = rerun::Color::from_rgb(150, 150, 150);
+        self.log_static("replay/votes/n_left", &line("N_L (turn left)", red));
+        self.log_static("replay/votes/n_right", &line("N_R (turn right)", blue));
+        self.log_static(
+            "replay/mse_px2",
+            &line("MSE of x against the milestone, px²", gray),
+        );
+        self.log_static(
+            "replay/milestones",
+            &rerun::SeriesPoints::new()
+                .with_names(["milestone (MSE minimum)"])
+                .with_colors([rerun::Color::from_rgb(40, 200, 80)])
+                .with_markers([rerun::components::MarkerShape::Diamond])
+                .with_marker_sizes([5.0]),
+        );
+        self.log_static(
+            "replay/y/bounds",
+            &rerun::SeriesLines::new()
+                .with_names(["y = 0 (below: turn left)", "y = 1 (above: turn right)"])
+                .with_colors([red, blue]),
+        );
+        self.log_static(
+            "replay/error_m",
+            &line("distance to the taught path, m", replayed_colour()),
+        );
     }
 }
 
-fn translation(truth: &GroundTruth) -> [f32; 3] {
+pub(super) fn translation(truth: &GroundTruth) -> [f32; 3] {
     let t = truth.world_from_robot.translation_m;
     [t[0] as f32, t[1] as f32, t[2] as f32]
 }
 
-fn pose(truth: &GroundTruth) -> rerun::Transform3D {
+pub(super) fn pose(truth: &GroundTruth) -> rerun::Transform3D {
     let q = truth.world_from_robot.rotation_xyzw;
     rerun::Transform3D::from_translation_rotation(
         translation(truth),
@@ -141,10 +179,33 @@ fn pose(truth: &GroundTruth) -> rerun::Transform3D {
     )
 }
 
-fn strip(points: &[[f32; 3]], color: rerun::Color, radius_m: f32) -> rerun::LineStrips3D {
+pub(super) fn strip(
+    points: &[[f32; 3]],
+    color: rerun::Color,
+    radius_m: f32,
+) -> rerun::LineStrips3D {
     rerun::LineStrips3D::new([points.to_vec()])
         .with_colors([color])
         .with_radii([rerun::Radius::new_scene_units(radius_m)])
+}
+
+/// The taught path's colour in 3D (blue, as in the trajectory plot).
+pub(super) fn taught_colour() -> rerun::Color {
+    rerun::Color::from_rgb(31, 90, 200)
+}
+
+/// The replayed path's colour in 3D (red, as in the trajectory plot).
+pub(super) fn replayed_colour() -> rerun::Color {
+    rerun::Color::from_rgb(210, 40, 40)
+}
+
+/// A ground-truth path as one 3D line.
+pub(super) fn samples_strip(samples: &[PoseSample], color: rerun::Color) -> rerun::LineStrips3D {
+    let points: Vec<[f32; 3]> = samples
+        .iter()
+        .map(|p| [p.x_m as f32, p.y_m as f32, p.z_m as f32])
+        .collect();
+    strip(&points, color, 0.015)
 }
 
 impl TrialObserver for Recorder {
@@ -257,8 +318,19 @@ impl TrialObserver for Recorder {
         self.scalar("teach/features/selected", step.selected as f64);
         // A segment's first frame is the previous one's milestone (§IV-A).
         let segment_start = step.closed.is_some() || step.frame_index == 0;
-        if step.frame_index.is_multiple_of(self.image_every) || segment_start {
+        // A frame that closes a segment is that segment's milestone image: kept (as
+        // JPEG) for the replay's view of the milestone ahead. The last frame may close
+        // the last segment when teaching ends, so it is kept raw until then.
+        if step.closed.is_some()
+            && let Some(jpeg) = self.encode(&frame.image)
+        {
+            self.keep_milestone(step.frame_index, jpeg.clone(), pose(truth));
+            self.log_jpeg("teach/camera/image", jpeg);
+        } else if step.frame_index.is_multiple_of(self.image_every) || segment_start {
             self.log_image("teach/camera/image", &frame.image);
+        }
+        self.keep_last_teach_frame(step.frame_index, &frame.image, pose(truth));
+        if step.frame_index.is_multiple_of(self.image_every) || segment_start {
             self.log(
                 "teach/camera/features",
                 &rerun::Points2D::new(step.points.iter().map(|p| pixel(*p)))
@@ -274,16 +346,13 @@ impl TrialObserver for Recorder {
                     step.segment, step.selected
                 )),
             );
-            let path = strip(
-                &self.teach_path.points,
-                rerun::Color::from_rgb(31, 90, 200),
-                0.015,
-            );
+            let path = strip(&self.teach_path.points, taught_colour(), 0.015);
             self.log("world/teach/path", &path);
         }
     }
 
     fn taught(&mut self, route: &Route, taught: &[PoseSample]) {
+        self.match_milestone_views(route);
         self.milestones = route
             .segments
             .iter()
@@ -292,128 +361,17 @@ impl TrialObserver for Recorder {
         self.taught = Some(Polyline::new(
             taught.iter().map(|p| [p.x_m, p.y_m]).collect(),
         ));
-        let points: Vec<[f32; 3]> = taught
-            .iter()
-            .map(|p| [p.x_m as f32, p.y_m as f32, p.z_m as f32])
-            .collect();
-        let path = strip(&points, rerun::Color::from_rgb(31, 90, 200), 0.015);
+        let path = samples_strip(taught, taught_colour());
         // Static, under its own entity (static data would hide the temporal growing
         // path of `world/teach/path`): the whole route stays in view during the replay.
         self.log_static("world/taught_path", &path);
     }
 
     fn replay_frame(&mut self, frame: &Frame, d: &Decision, truth: &GroundTruth) {
-        self.set_time(Phase::Replay, d.frame_index, frame.time_s);
-        self.log("world/replay/robot", &pose(truth));
-        self.replay.path.push(translation(truth));
-        self.scalar("replay/votes/n_left", d.votes.n_left as f64);
-        self.scalar("replay/votes/n_right", d.votes.n_right as f64);
-        self.scalar("replay/features/tracked", d.tracked as f64);
-        self.scalar("replay/features/stored", d.stored as f64);
-        if let Some(mse) = d.mse_px2 {
-            self.scalar("replay/mse_px2", f64::from(mse));
-        }
-        self.scalar("replay/segment", d.segment as f64);
-        self.scalar("replay/command/turn_rate_dps", d.velocity.turn_rate_dps);
-        self.scalar("replay/command/forward_mps", d.velocity.forward_mps);
-        let t = truth.world_from_robot.translation_m;
-        if let Some((error_m, _)) = self.taught.as_ref().map(|p| p.nearest([t[0], t[1]])) {
-            self.scalar("replay/error_m", error_m);
-        }
-
-        let new_segment = self.replay.segment != Some(d.segment);
-        if new_segment || d.acquired {
-            self.replay.previous.clear();
-        }
-        let milestone = self
-            .milestones
-            .get(d.segment)
-            .filter(|_| new_segment)
-            .map(|points| {
-                rerun::Points2D::new(points.iter().map(|p| pixel(*p)))
-                    .with_class_ids([CLASS_MILESTONE])
-                    .with_radii([rerun::Radius::new_ui_points(4.0)])
-            });
-        if let Some(milestone) = milestone {
-            self.log("replay/camera/milestone", &milestone);
-        }
-        let lost: Vec<Point> = self
-            .replay
-            .previous
-            .iter()
-            .filter(|(i, _)| !d.features.iter().any(|f| f.index == *i))
-            .map(|(_, p)| *p)
-            .collect();
-        if d.frame_index.is_multiple_of(self.image_every) || new_segment || d.acquired {
-            self.log_image("replay/camera/image", &frame.image);
-            let positions = d
-                .features
-                .iter()
-                .map(|f| pixel(f.current))
-                .chain(lost.iter().map(|p| pixel(*p)));
-            let classes = d
-                .features
-                .iter()
-                .map(|f| class_of(f.vote))
-                .chain(lost.iter().map(|_| CLASS_LOST));
-            let features = rerun::Points2D::new(positions)
-                .with_class_ids(classes)
-                .with_radii([rerun::Radius::new_ui_points(3.0)]);
-            self.log("replay/camera/features", &features);
-            let lines = rerun::LineStrips2D::new(
-                d.features
-                    .iter()
-                    .map(|f| vec![pixel(f.current), pixel(f.milestone)]),
-            )
-            .with_class_ids(d.features.iter().map(|f| class_of(f.vote)))
-            .with_radii([rerun::Radius::new_ui_points(1.0)]);
-            self.log("replay/camera/to_milestone", &lines);
-        }
-        self.replay.previous = d.features.iter().map(|f| (f.index, f.current)).collect();
-
-        let mut events = Vec::new();
-        if let Some(m) = d.milestone {
-            events.push(format!(
-                "milestone of segment {} reached (MSE minimum at frame {}, confirmed at frame {})",
-                m.segment, m.minimum_frame, m.detected_frame
-            ));
-        }
-        if d.acquired {
-            events.push(format!(
-                "segment {}: {} of {} stored features acquired",
-                d.segment, d.tracked, d.stored
-            ));
-        }
-        if self.replay.state != Some(d.state) {
-            events.push(format!("state: {}", d.state.as_str()));
-        }
-        for e in events {
-            self.log("replay/events", &rerun::TextLog::new(e));
-        }
-        if d.milestone.is_some() || d.state.is_terminal() {
-            let path = strip(
-                &self.replay.path.points,
-                rerun::Color::from_rgb(210, 40, 40),
-                0.015,
-            );
-            self.log("world/replay/path", &path);
-        }
-        self.replay.segment = Some(d.segment);
-        self.replay.state = Some(d.state);
+        self.log_replay_frame(frame, d, truth);
     }
 
     fn replay_ended(&mut self, replayed: &[PoseSample], _errors: &[ErrorSample]) {
-        // Where the robot came to rest after the stop (latency, deceleration): the whole
-        // replayed path, at the time of its last sample.
-        if let Some(last) = replayed.last() {
-            let (_, time_timeline) = Phase::Replay.timelines();
-            self.rec.set_duration_secs(time_timeline, last.time_s);
-            let points: Vec<[f32; 3]> = replayed
-                .iter()
-                .map(|p| [p.x_m as f32, p.y_m as f32, p.z_m as f32])
-                .collect();
-            let path = strip(&points, rerun::Color::from_rgb(210, 40, 40), 0.015);
-            self.log("world/replay/path", &path);
-        }
+        self.log_replay_end(replayed);
     }
 }

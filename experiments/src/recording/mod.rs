@@ -8,8 +8,13 @@
 //! timelines `teach_time` (simulated seconds since teaching began) and `teach_frame` (its
 //! camera frame index), the replay on `replay_time` and `replay_frame`. Each phase has
 //! its own pair because both start at zero: on one shared timeline the teaching robot
-//! would drive beside the replaying one. In the viewer, pick the phase's timeline; the
-//! scene, the waypoints and the taught path are static and show on both.
+//! would drive beside the replaying one. The scene, the waypoints and the taught path are
+//! static and show on both. Teaching and replay meet on the replay's timelines: at each
+//! segment start the replay logs the milestone image it is heading for (the segment's
+//! last teaching frame, §IV-A, whose feature coordinates it compares with, §IV-B) and
+//! where the teacher took it, so a replay frame is shown beside the teaching frame it
+//! steers towards (`replay`). The default blueprint (`blueprint`) opens the viewer on
+//! that, on `replay_frame`.
 //!
 //! | entity | what | when |
 //! |---|---|---|
@@ -17,16 +22,22 @@
 //! | `world/scene/ground`, `world/scene/objects`, `world/scene/cylinders`, `world/scene/ramps` | the scene's planes, boxes, cylinders, ramp outlines | static |
 //! | `world/waypoints` | the teacher's waypoints | static |
 //! | `world/teach/robot`, `world/replay/robot` | ground-truth pose (Transform3D); children `body` (box) and `heading` (arrow) | every frame |
+//! | `world/milestone/robot` | the teacher's pose at the milestone image ahead (half-transparent teach colour) | replay, at segment starts |
 //! | `world/teach/path` | the path driven so far while teaching (LineStrips3D) | at each segment the teacher closes |
 //! | `world/taught_path` | the whole taught ground-truth path | static, after teaching |
 //! | `world/replay/path` | the replayed ground-truth path | at every milestone and at the end |
-//! | `teach/camera/image`, `replay/camera/image` | the camera image (gray) | every `image_every`-th frame and at segment starts |
+//! | `teach/camera/image`, `replay/camera/image` | the camera image (gray JPEG, [`JPEG_QUALITY`]) | every `image_every`-th frame and at segment starts |
 //! | `teach/camera/features` | the tracked features | with the image |
 //! | `replay/camera/features` | tracked features, class = vote (turn left / turn right / no vote), plus those lost since the previous frame (class lost) | with the image |
 //! | `replay/camera/to_milestone` | a line from each feature to its milestone-image position | with the image |
 //! | `replay/camera/milestone` | the segment's milestone-image feature positions | at segment starts |
+//! | `replay/milestone_view/image` | the milestone image ahead (a teaching frame, JPEG) | at segment starts |
+//! | `replay/milestone_view/features` | the segment's stored features at their milestone positions, class = the vote of the same feature now (or "not tracked") | with the replay image |
+//! | `replay` | the feature classes' colours and names (AnnotationContext) | static |
 //! | `teach/segment`, `teach/features/{tracked,selected}` | scalars | every frame |
 //! | `replay/votes/{n_left,n_right}`, `replay/features/{tracked,stored}`, `replay/mse_px2`, `replay/segment`, `replay/command/{turn_rate_dps,forward_mps}`, `replay/error_m` | scalars (error = distance to the taught path) | every frame |
+//! | `replay/milestones` | the MSE at each milestone found (Fig. 5), at the frame of its minimum | when the milestone is confirmed |
+//! | `replay/y/<feature>`, `replay/y/bounds` | eq. (1)'s y of each tracked feature, by its index among the segment's stored ones (Fig. 8); the vote bounds 0 and 1 | every frame |
 //! | `teach/events`, `replay/events` | segments closed, milestones, acquisitions, state changes (TextLog) | when they happen |
 //! | `summary` | the trial's outcome and metrics (TextDocument) | static, at the end |
 //!
@@ -34,18 +45,23 @@
 //! and renamed into place only after the Rerun encoder has finished it (its footer is
 //! checked), so an interrupted run never leaves a half-written `.rrd` that looks complete.
 //!
-//! - `sink`: the [`Recorder`], its sinks (file, viewer) and the summary at the end.
-//! - `entities`: what is logged where, per frame of each phase.
+//! - `sink`: the [`Recorder`], its sinks (file, viewer), the images' JPEG encoding and
+//!   the summary at the end.
+//! - `entities`: the static setup and what is logged per teaching frame.
+//! - `replay`: what is logged per replay frame, and the milestone images beside it.
+//! - `blueprint`: the default layout sent with every recording.
 //! - `file`: the temporary file and the finished file's check ([`check_complete`]).
 
 use std::path::{Path, PathBuf};
 
+pub mod blueprint;
 mod entities;
 mod file;
+mod replay;
 mod sink;
 
 pub use file::check_complete;
-pub use sink::Recorder;
+pub use sink::{JPEG_QUALITY, Recorder, encode_jpeg};
 
 /// The Rerun SDK version the recordings are written with; the viewer must match.
 pub const RERUN_VERSION: &str = "0.36.3";
@@ -76,8 +92,9 @@ pub struct RecordingOptions {
     pub file: Option<PathBuf>,
     /// Spawn a Rerun viewer (the `rerun` executable on PATH) and stream to it.
     pub spawn_viewer: bool,
-    /// Log the camera image and its features every this many frames (always at segment
-    /// starts); poses and scalars are logged every frame. At least 1.
+    /// Log the camera images and features every this many frames (always at segment
+    /// starts); poses and scalars are logged every frame. At least 1 (the default:
+    /// every frame).
     pub image_every: u32,
 }
 

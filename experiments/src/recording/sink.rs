@@ -7,13 +7,48 @@ use std::time::Duration;
 use qualnav::image::GrayImage;
 use qualnav::klt::Point;
 use qualnav_files::Staged;
+use rerun::log::ChunkBatcherConfig;
 use rerun::sink::{FileSink, GrpcSink, LogSink};
 use rerun::{AsComponents, RecordingStream, RecordingStreamBuilder};
 
-use super::entities::{Path3, ReplayTrack};
-use super::{Phase, RecordingError, RecordingOptions, file, viewer_on_path};
+use super::entities::Path3;
+use super::replay::{MilestoneViews, ReplayTrack};
+use super::{Phase, RecordingError, RecordingOptions, blueprint, file, viewer_on_path};
 use crate::metrics::Polyline;
 use crate::runner::TrialResult;
+
+/// JPEG quality of the camera images. The frames are 320×240 gray with sensor noise:
+/// raw they take 77 kB each, which made a full indoor-lab trial (5,350 frames) 0.4 GB.
+/// At this quality a textured frame takes 6–9 kB, and a full indoor-lab recording stays
+/// under 60 MB (at quality 70 it was 65 MB); the corners the tracker selects and the
+/// texture around them stay sharp (blocking shows only in flat regions, where no feature
+/// is selected), and higher qualities mostly spend their bytes on the sensor noise.
+pub const JPEG_QUALITY: u8 = 60;
+
+/// How a recording that only goes to a file is cut into chunks. Each chunk holds one
+/// entity's rows and carries its own schema (about 1 kB compressed), and a trial logs
+/// some 70 entities per frame (scalars, one series per feature, images): Rerun's default
+/// (a chunk per entity every 200 ms of wall time) would spend more on schemas than on the
+/// images. Cut by size only (8 MiB of rows, some 500 frames), every chunk is large; a
+/// viewer spawned live keeps Rerun's default, which shows the frames as they come.
+const FILE_BATCHING: ChunkBatcherConfig = ChunkBatcherConfig {
+    flush_tick: Duration::from_secs(3600),
+    flush_num_bytes: 8 * 1024 * 1024,
+    ..ChunkBatcherConfig::DEFAULT
+};
+
+/// A gray image as a baseline JPEG.
+pub fn encode_jpeg(image: &GrayImage) -> Result<Vec<u8>, String> {
+    let mut jpeg = Vec::with_capacity(16 * 1024);
+    let (width, height) = (
+        u32::try_from(image.width()).map_err(|e| e.to_string())?,
+        u32::try_from(image.height()).map_err(|e| e.to_string())?,
+    );
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, JPEG_QUALITY)
+        .encode(image.pixels(), width, height, image::ExtendedColorType::L8)
+        .map_err(|e| format!("JPEG-encoding a {width}×{height} frame: {e}"))?;
+    Ok(jpeg)
+}
 
 /// Records a trial (see the module docs for what and where).
 pub struct Recorder {
@@ -28,6 +63,7 @@ pub struct Recorder {
     pub(super) taught: Option<Polyline>,
     pub(super) teach_path: Path3,
     pub(super) replay: ReplayTrack,
+    pub(super) views: MilestoneViews,
     /// The first logging error; logging goes on, `finish` reports it.
     error: Option<String>,
     finished: bool,
@@ -67,8 +103,11 @@ impl Recorder {
                 "a recording needs a file or a viewer".into(),
             ));
         }
-        let rec = RecordingStreamBuilder::new("qualnav")
-            .recording_name(trial_name)
+        let mut builder = RecordingStreamBuilder::new("qualnav").recording_name(trial_name);
+        if !options.spawn_viewer {
+            builder = builder.batcher_config(FILE_BATCHING);
+        }
+        let rec = builder
             // Not switched off by RERUN=off: the user asked for this recording.
             .enabled(true)
             .set_sinks(sinks)
@@ -85,19 +124,24 @@ impl Recorder {
             taught: None,
             teach_path: Path3::default(),
             replay: ReplayTrack::default(),
+            views: MilestoneViews::default(),
             error: None,
             finished: false,
         };
         recorder.log_static_setup();
+        let sent = blueprint::send(&recorder.rec);
+        recorder.check(sent);
         Ok(recorder)
     }
 
     fn check(&mut self, result: rerun::RecordingStreamResult<()>) {
-        if let Err(e) = result
-            && self.error.is_none()
-        {
-            self.error = Some(e.to_string());
+        if let Err(e) = result {
+            self.keep_error(e.to_string());
         }
+    }
+
+    fn keep_error(&mut self, e: String) {
+        self.error.get_or_insert(e);
     }
 
     pub(super) fn log(&mut self, path: &str, what: &impl AsComponents) {
@@ -114,6 +158,11 @@ impl Recorder {
         self.log(path, &rerun::Scalars::single(value));
     }
 
+    /// Two series on one entity (instance 0 and 1).
+    pub(super) fn scalar_pair(&mut self, path: &str, values: [f64; 2]) {
+        self.log(path, &rerun::Scalars::new(values));
+    }
+
     /// Puts the following logs at this frame of `phase` (and on no other timeline).
     pub(super) fn set_time(&self, phase: Phase, frame: u64, time_s: f64) {
         let (frame_timeline, time_timeline) = phase.timelines();
@@ -123,12 +172,29 @@ impl Recorder {
         self.rec.set_duration_secs(time_timeline, time_s);
     }
 
+    /// Logs a camera image, JPEG-compressed (see [`JPEG_QUALITY`]).
     pub(super) fn log_image(&mut self, path: &str, image: &GrayImage) {
-        let img = rerun::Image::from_l8(
-            image.pixels().to_vec(),
-            [image.width() as u32, image.height() as u32],
+        if let Some(jpeg) = self.encode(image) {
+            self.log_jpeg(path, jpeg);
+        }
+    }
+
+    pub(super) fn log_jpeg(&mut self, path: &str, jpeg: Vec<u8>) {
+        self.log(
+            path,
+            &rerun::EncodedImage::new(jpeg).with_media_type(rerun::MediaType::jpeg()),
         );
-        self.log(path, &img);
+    }
+
+    /// The image as a gray JPEG; `None` (and the error kept for `finish`) if it fails.
+    pub(super) fn encode(&mut self, image: &GrayImage) -> Option<Vec<u8>> {
+        match encode_jpeg(image) {
+            Ok(jpeg) => Some(jpeg),
+            Err(e) => {
+                self.keep_error(e);
+                None
+            }
+        }
     }
 
     /// Ends the recording: logs the trial's summary, flushes, finishes the file (footer
