@@ -206,7 +206,7 @@ fn a_rerun_file_in_a_missing_directory_is_refused_before_the_trial_runs() {
     refused_before_the_trial(
         &["--rerun".as_ref(), rrd.as_os_str()],
         None,
-        &format!("{}: directory", rrd.display()),
+        &format!("{}: the directory", rrd.display()),
     );
     assert_eq!(
         std::fs::read_dir(dir.path()).unwrap().count(),
