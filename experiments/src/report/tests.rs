@@ -320,24 +320,3 @@ fn trial_summary_links_the_plots_and_the_recording() {
         assert!(md.contains(s), "summary lacks {s}:\n{md}");
     }
 }
-
-#[test]
-fn zz_dump_for_viewing() {
-    let r = with_paths(synthetic(11));
-    mse_figure(&synthetic(12))
-        .unwrap()
-        .save("/tmp/fig-mse.png")
-        .unwrap();
-    features_figure(&r)
-        .unwrap()
-        .save("/tmp/fig-features.png")
-        .unwrap();
-    top_view_figure(&r)
-        .unwrap()
-        .save("/tmp/fig-top.png")
-        .unwrap();
-    error_figure(&r)
-        .unwrap()
-        .save("/tmp/fig-error.png")
-        .unwrap();
-}

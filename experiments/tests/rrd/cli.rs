@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use qualnav_experiments::recording::{RERUN_VERSION, viewer_on_path};
 
 /// The Rerun CLI (`pip install rerun-sdk==0.36.3`), if on PATH. Skipped without it,
-/// except where `QUALNAV_REQUIRE_RERUN_CLI=1` (`.ci/run` installs it and sets that), so
-/// CI cannot pass by skipping.
+/// except where `QUALNAV_REQUIRE_RERUN_CLI=1`: set it wherever the CLI is installed, so
+/// that a run cannot pass by skipping.
 pub fn rerun_cli() -> Option<PathBuf> {
     let required = std::env::var_os("QUALNAV_REQUIRE_RERUN_CLI").is_some_and(|v| v == "1");
     match viewer_on_path() {
