@@ -163,6 +163,38 @@ impl RerunPlan {
     fn wanted(&self) -> bool {
         self.file.is_some() || self.per_trial_file || self.spawn
     }
+
+    /// The options a recording is opened with; a per-trial file lies in `dir`.
+    #[cfg(feature = "rerun")]
+    fn options(&self, dir: &Path) -> qualnav_experiments::recording::RecordingOptions {
+        let file = match (&self.file, self.per_trial_file) {
+            (Some(f), _) => Some(f.clone()),
+            (None, true) => Some(dir.join("recording.rrd")),
+            (None, false) => None,
+        };
+        qualnav_experiments::recording::RecordingOptions {
+            file,
+            spawn_viewer: self.spawn,
+            image_every: self.every,
+        }
+    }
+
+    /// Refuses, before any trial runs or any results directory is made, a recording
+    /// that could not be opened: a `--rerun` file in a missing directory, a
+    /// `--rerun-spawn` without a viewer on PATH. Per-trial files go into directories the
+    /// run makes itself, so there is nothing to check for them.
+    fn check(&self) -> anyhow::Result<()> {
+        #[cfg(feature = "rerun")]
+        qualnav_experiments::recording::check_options(
+            &qualnav_experiments::recording::RecordingOptions {
+                file: self.file.clone(),
+                spawn_viewer: self.spawn,
+                image_every: self.every,
+            },
+        )
+        .context("Rerun recording: nothing was run")?;
+        Ok(())
+    }
 }
 
 /// Loads every trial file and its world, and checks that `out` can take the results,
@@ -293,20 +325,12 @@ fn record_trial(
     plan: &RerunPlan,
     progress: &mut dyn FnMut(&Progress),
 ) -> anyhow::Result<(qualnav_experiments::TrialResult, Option<PathBuf>)> {
-    use qualnav_experiments::recording::{Recorder, RecordingOptions};
-    let file = match (&plan.file, plan.per_trial_file) {
-        (Some(f), _) => Some(f.clone()),
-        (None, true) => Some(dir.join("recording.rrd")),
-        (None, false) => None,
-    };
+    use qualnav_experiments::recording::Recorder;
     if plan.per_trial_file {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let options = RecordingOptions {
-        file: file.clone(),
-        spawn_viewer: plan.spawn,
-        image_every: plan.every,
-    };
+    let options = plan.options(dir);
+    let file = options.file.clone();
     let mut recorder = Recorder::new(&spec.name, &options).with_context(|| {
         format!(
             "Rerun recording{}",
@@ -481,6 +505,7 @@ pub fn run_single(args: RunArgs) -> anyhow::Result<()> {
     };
     #[cfg(not(feature = "rerun"))]
     let plan = RerunPlan::default();
+    plan.check()?;
     let mut bars = TrialBars::new(1);
     bars.start(
         0,

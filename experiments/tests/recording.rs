@@ -106,8 +106,8 @@ fn a_recorded_trial_reads_back_with_every_entity_and_the_trials_own_values() {
     );
 
     let back = read_back(path);
-    assert_eq!(back.recordings, 1, "one recording in the file");
-    assert_eq!(back.blueprints, 1, "and its blueprint");
+    assert_eq!(back.recordings.len(), 1, "one recording in the file");
+    assert_eq!(back.blueprints.len(), 1, "and its blueprint");
     assert!(back.manifests >= 1, "the footer's manifest");
     let entities = &back.entities;
     for (name, e) in entities {

@@ -108,6 +108,21 @@ impl Default for RecordingOptions {
     }
 }
 
+/// Checks, before a trial runs, what [`Recorder::new`] would refuse: a viewer to spawn
+/// that is not on PATH, a file whose directory does not exist or cannot take it. Creates
+/// nothing that outlives the call, so a refused run leaves no files behind.
+pub fn check_options(options: &RecordingOptions) -> Result<(), RecordingError> {
+    if options.spawn_viewer && viewer_on_path().is_none() {
+        return Err(RecordingError::ViewerNotFound);
+    }
+    if let Some(path) = &options.file {
+        // Opening the temporary file and dropping it is the check that cannot disagree
+        // with the real opening later.
+        drop(file::begin(path)?);
+    }
+    Ok(())
+}
+
 /// The `rerun` executable on PATH, if there is one.
 pub fn viewer_on_path() -> Option<PathBuf> {
     let path = std::env::var_os("PATH")?;

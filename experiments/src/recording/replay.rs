@@ -186,7 +186,8 @@ impl Recorder {
         if let Some(points) = self.milestones.get(segment) {
             let milestone = rerun::Points2D::new(points.iter().map(|p| pixel(*p)))
                 .with_class_ids([CLASS_MILESTONE])
-                .with_radii([rerun::Radius::new_ui_points(4.0)]);
+                .with_radii([rerun::Radius::new_ui_points(4.0)])
+                .with_show_labels(false);
             self.log("replay/camera/milestone", &milestone);
         }
         if let Some(Some((jpeg, pose))) = self.views.by_segment.get(segment) {
@@ -212,7 +213,8 @@ impl Recorder {
             .chain(lost.iter().map(|_| CLASS_LOST));
         let features = rerun::Points2D::new(positions)
             .with_class_ids(classes)
-            .with_radii([rerun::Radius::new_ui_points(3.0)]);
+            .with_radii([rerun::Radius::new_ui_points(3.0)])
+            .with_show_labels(false);
         self.log("replay/camera/features", &features);
         let lines = rerun::LineStrips2D::new(
             d.features
@@ -220,7 +222,8 @@ impl Recorder {
                 .map(|f| vec![pixel(f.current), pixel(f.milestone)]),
         )
         .with_class_ids(d.features.iter().map(|f| class_of(f.vote)))
-        .with_radii([rerun::Radius::new_ui_points(1.0)]);
+        .with_radii([rerun::Radius::new_ui_points(1.0)])
+        .with_show_labels(false);
         self.log("replay/camera/to_milestone", &lines);
 
         let Some(stored) = self.milestones.get(d.segment) else {
@@ -234,7 +237,8 @@ impl Recorder {
         }
         let in_milestone = rerun::Points2D::new(stored.iter().map(|p| pixel(*p)))
             .with_class_ids(classes)
-            .with_radii([rerun::Radius::new_ui_points(3.0)]);
+            .with_radii([rerun::Radius::new_ui_points(3.0)])
+            .with_show_labels(false);
         self.log("replay/milestone_view/features", &in_milestone);
     }
 

@@ -47,8 +47,9 @@ pub struct ReadBack {
     /// Entity paths of the blueprint store (`viewport`, `container/…`, `view/…`, …).
     pub blueprint_entities: BTreeSet<String>,
     pub views: BTreeSet<View>,
-    pub recordings: usize,
-    pub blueprints: usize,
+    /// Distinct stores of each kind (the SDK may announce a store more than once).
+    pub recordings: BTreeSet<String>,
+    pub blueprints: BTreeSet<String>,
     /// Blueprint activation commands that make it the default.
     pub default_blueprints: usize,
     pub manifests: usize,
@@ -68,8 +69,8 @@ pub fn read_back(path: &Path) -> ReadBack {
         entities: BTreeMap::new(),
         blueprint_entities: BTreeSet::new(),
         views: BTreeSet::new(),
-        recordings: 0,
-        blueprints: 0,
+        recordings: BTreeSet::new(),
+        blueprints: BTreeSet::new(),
         default_blueprints: 0,
         manifests: 0,
     };
@@ -80,8 +81,14 @@ pub fn read_back(path: &Path) -> ReadBack {
     for msg in decoder.by_ref() {
         match msg.expect("every message decodes") {
             LogMsg::SetStoreInfo(info) => match info.info.store_id.kind() {
-                StoreKind::Recording => back.recordings += 1,
-                StoreKind::Blueprint => back.blueprints += 1,
+                StoreKind::Recording => {
+                    back.recordings
+                        .insert(info.info.store_id.recording_id().to_string());
+                }
+                StoreKind::Blueprint => {
+                    back.blueprints
+                        .insert(info.info.store_id.recording_id().to_string());
+                }
             },
             LogMsg::ArrowMsg(store, arrow) => {
                 let chunk = Chunk::from_arrow_msg(&arrow).expect("a chunk");
