@@ -107,6 +107,11 @@ pub struct CameraSpec {
     pub hfov_deg: Option<f64>,
     /// Frames per second of simulated time (paper's cameras: 15–30 Hz).
     pub rate_hz: f64,
+    /// Samples per pixel along each axis, 1..=4 (preset's when absent): a real sensor
+    /// integrates the light over each pixel, so an edge between two surfaces moves
+    /// smoothly with a subpixel motion of the camera; at 1 sample such an edge steps a
+    /// whole pixel at a time.
+    pub supersample: Option<u32>,
 }
 
 impl Default for CameraSpec {
@@ -117,6 +122,7 @@ impl Default for CameraSpec {
             height: None,
             hfov_deg: None,
             rate_hz: 15.0,
+            supersample: None,
         }
     }
 }
@@ -327,6 +333,9 @@ impl TrialSpec {
         if let Some(f) = self.camera.hfov_deg {
             model.hfov_deg = f;
         }
+        if let Some(n) = self.camera.supersample {
+            model.supersample = n;
+        }
         model.seed = self.seed;
         model
     }
@@ -399,6 +408,14 @@ impl TrialSpec {
             return Err(invalid(
                 "camera.hfov_deg",
                 format!("expected 1–179 degrees, got {f}"),
+            ));
+        }
+        if let Some(n) = self.camera.supersample
+            && !(1..=4).contains(&n)
+        {
+            return Err(invalid(
+                "camera.supersample",
+                format!("expected 1..=4 samples per pixel along each axis, got {n}"),
             ));
         }
         positive("camera.rate_hz", self.camera.rate_hz)?;

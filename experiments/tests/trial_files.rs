@@ -236,6 +236,18 @@ fn a_camera_faster_than_the_physics_step_is_rejected() {
 }
 
 #[test]
+fn camera_supersampling_reaches_the_camera_and_is_checked() {
+    let text = format!("{GOOD}\n[camera]\nrate_hz = 15\nsupersample = 2\n");
+    assert_eq!(parse(&text).unwrap().camera_model().supersample, 2);
+    let preset = format!("{GOOD}\n[camera]\nrate_hz = 15\n");
+    assert_eq!(parse(&preset).unwrap().camera_model().supersample, 1);
+    let text = format!("{GOOD}\n[camera]\nrate_hz = 15\nsupersample = 5\n");
+    let e = parse(&text).expect_err("5 samples per axis");
+    assert_eq!(e.field(), Some("camera.supersample"), "{e}");
+    assert!(e.to_string().contains("1..=4"), "{e}");
+}
+
+#[test]
 fn bad_navigator_settings_are_reported_at_load_with_line_and_field() {
     for (setting, field) in [
         ("lost_timeout_s = -1", "nav.replay.lost_timeout_s"),
