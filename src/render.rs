@@ -30,6 +30,10 @@ pub struct Args {
     /// Samples per pixel along each axis before the lens remap (1..=4; preset's if absent).
     #[arg(long)]
     supersample: Option<u32>,
+    /// Rasteriser samples per pixel: 1, or 4 for multisample anti-aliasing of edges
+    /// (preset's if absent).
+    #[arg(long)]
+    multisample: Option<u32>,
     /// Write the gray image (what the navigator sees) instead of RGB.
     #[arg(long)]
     gray: bool,
@@ -86,6 +90,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     camera.height = height;
     if let Some(ss) = args.supersample {
         camera.supersample = ss;
+    }
+    if let Some(ms) = args.multisample {
+        camera.multisample = ms;
     }
     if args.out.is_none() && args.bench.is_none() {
         bail!("give --out FRAME.png, --bench N, or both");

@@ -112,6 +112,9 @@ pub struct CameraSpec {
     /// smoothly with a subpixel motion of the camera; at 1 sample such an edge steps a
     /// whole pixel at a time.
     pub supersample: Option<u32>,
+    /// Rasteriser samples per pixel, 1 or 4 (preset's when absent): multisample
+    /// anti-aliasing of the edges between surfaces, cheaper than `supersample`.
+    pub multisample: Option<u32>,
 }
 
 impl Default for CameraSpec {
@@ -123,6 +126,7 @@ impl Default for CameraSpec {
             hfov_deg: None,
             rate_hz: 15.0,
             supersample: None,
+            multisample: None,
         }
     }
 }
@@ -336,6 +340,9 @@ impl TrialSpec {
         if let Some(n) = self.camera.supersample {
             model.supersample = n;
         }
+        if let Some(n) = self.camera.multisample {
+            model.multisample = n;
+        }
         model.seed = self.seed;
         model
     }
@@ -416,6 +423,14 @@ impl TrialSpec {
             return Err(invalid(
                 "camera.supersample",
                 format!("expected 1..=4 samples per pixel along each axis, got {n}"),
+            ));
+        }
+        if let Some(n) = self.camera.multisample
+            && !matches!(n, 1 | 4)
+        {
+            return Err(invalid(
+                "camera.multisample",
+                format!("expected 1 or 4 samples per pixel, got {n}"),
             ));
         }
         positive("camera.rate_hz", self.camera.rate_hz)?;

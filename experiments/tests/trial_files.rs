@@ -248,6 +248,18 @@ fn camera_supersampling_reaches_the_camera_and_is_checked() {
 }
 
 #[test]
+fn camera_multisampling_reaches_the_camera_and_is_checked() {
+    let text = format!("{GOOD}\n[camera]\nrate_hz = 15\nmultisample = 4\n");
+    assert_eq!(parse(&text).unwrap().camera_model().multisample, 4);
+    let preset = format!("{GOOD}\n[camera]\nrate_hz = 15\n");
+    assert_eq!(parse(&preset).unwrap().camera_model().multisample, 1);
+    let text = format!("{GOOD}\n[camera]\nrate_hz = 15\nmultisample = 2\n");
+    let e = parse(&text).expect_err("2 samples");
+    assert_eq!(e.field(), Some("camera.multisample"), "{e}");
+    assert!(e.to_string().contains("1 or 4"), "{e}");
+}
+
+#[test]
 fn bad_navigator_settings_are_reported_at_load_with_line_and_field() {
     for (setting, field) in [
         ("lost_timeout_s = -1", "nav.replay.lost_timeout_s"),

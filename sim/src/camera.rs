@@ -265,6 +265,13 @@ pub struct CameraModel {
     /// Render this many samples per pixel along each axis before the lens remap
     /// (anti-aliasing, like a real sensor integrating over its pixel area).
     pub supersample: u32,
+    /// Rasteriser samples per render pixel, 1 or 4 (multisample anti-aliasing): each
+    /// pixel is covered by four depth-tested samples and shaded once per triangle, so
+    /// the edges between surfaces are integrated over the pixel as a sensor does, while
+    /// the textures inside surfaces are filtered already (mip-mapped). At one sample an
+    /// edge steps a whole pixel under a subpixel motion. Cheaper than `supersample`,
+    /// which shades every sample.
+    pub multisample: u32,
 }
 
 impl Default for CameraModel {
@@ -297,6 +304,7 @@ impl CameraModel {
             seed: 1,
             motion_blur: None,
             supersample: 1,
+            multisample: 1,
         }
     }
 
@@ -320,6 +328,7 @@ impl CameraModel {
             seed: 1,
             motion_blur: None,
             supersample: 1,
+            multisample: 1,
         }
     }
 
@@ -340,6 +349,7 @@ impl CameraModel {
             seed: 0,
             motion_blur: None,
             supersample: 1,
+            multisample: 1,
         }
     }
 
@@ -501,6 +511,9 @@ impl CameraModel {
         }
         if !(1..=4).contains(&self.supersample) {
             return Err("supersample must be 1..=4".into());
+        }
+        if !matches!(self.multisample, 1 | 4) {
+            return Err("multisample must be 1 or 4".into());
         }
         if let Some(ag) = &self.auto_gain
             && !(ag.time_constant_s > 0.0

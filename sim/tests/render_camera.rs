@@ -96,6 +96,33 @@ fn edge_appears_at_pinhole_column_and_wider_fov_shrinks_it() {
     );
 }
 
+/// Multisampling integrates an edge between two surfaces over the pixel: moved by a
+/// quarter pixel at a time, the edge's measured column follows the pinhole's to within
+/// a quarter pixel, where one sample per pixel steps it by whole pixels.
+#[test]
+fn multisampling_moves_an_edge_by_fractions_of_a_pixel() {
+    let worst_error = |multisample: u32| {
+        let cam = CameraModel {
+            multisample,
+            ..exact_camera(320, 240, 60.0)
+        };
+        // 8 positions over about one pixel (5.5 m away, f = 277 px: 2 cm a pixel).
+        (0..8)
+            .map(|k| {
+                let edge_y = 0.7 + 0.0025 * k as f64;
+                let s = scene_of_edge(edge_y);
+                (measured_edge(&cam, &s) - predicted_edge(&cam, edge_y)).abs()
+            })
+            .fold(0.0f64, f64::max)
+    };
+    let (one, four) = (worst_error(1), worst_error(4));
+    assert!(four < 0.3, "4 samples: edge off by up to {four:.3} px");
+    assert!(
+        one > 0.3,
+        "1 sample: edge off by up to {one:.3} px (steps expected)"
+    );
+}
+
 #[test]
 fn edge_appears_at_distorted_column_with_barrel_lens() {
     let edge_y = 2.6;

@@ -141,6 +141,8 @@ pub struct Renderer {
     /// The target that holds the map `shadow_key` describes.
     shadow_current: usize,
     hdr_view: wgpu::TextureView,
+    /// The multisampled target the world is drawn into when `camera.multisample` > 1.
+    msaa_view: Option<wgpu::TextureView>,
     depth_view: wgpu::TextureView,
 
     gain: f64,
@@ -178,8 +180,11 @@ impl Renderer {
             HDR_SRGB_FORMAT
         };
         let layouts = Layouts::new(device);
+        // Four samples per pixel are guaranteed for these formats by WebGPU (no adapter
+        // feature needed), and the camera allows only 1 or 4.
+        let samples = camera.multisample;
         let (pipelines, lens_map_pipeline) =
-            Pipelines::new(device, &layouts, hdr_format, camera.supersample);
+            Pipelines::new(device, &layouts, hdr_format, camera.supersample, samples);
         let subframes = camera
             .motion_blur
             .map_or(1, |m| m.samples as usize)
@@ -198,7 +203,18 @@ impl Renderer {
             texture.create_view(&Default::default())
         };
         let hdr_view = target("hdr", hdr_format, attach | sampled);
-        let depth_view = target("depth", DEPTH_FORMAT, attach);
+        // With multisampling the world is drawn into a target of `samples` samples per
+        // pixel (and its depth), resolved into `hdr_view` at the end of the last pass.
+        let multisampled = |label, format| {
+            resources::multisampled_target(device, label, render_size, format, attach, samples)
+                .create_view(&Default::default())
+        };
+        let msaa_view = (samples > 1).then(|| multisampled("hdr msaa", hdr_format));
+        let depth_view = if samples > 1 {
+            multisampled("depth msaa", DEPTH_FORMAT)
+        } else {
+            target("depth", DEPTH_FORMAT, attach)
+        };
         let (sensor, lens_map) = SensorPass::new(device, camera, &layouts.sensor, &hdr_view);
         let material = MaterialParts {
             layout: layouts.material,
@@ -243,6 +259,7 @@ impl Renderer {
             shadow_targets: Vec::new(),
             shadow_current: 0,
             hdr_view,
+            msaa_view,
             depth_view,
             gain: camera.exposure_gain,
             previous: None,

@@ -110,6 +110,8 @@ struct WorldShader<'a> {
     module: wgpu::ShaderModule,
     layout: wgpu::PipelineLayout,
     hdr_format: wgpu::TextureFormat,
+    /// The world and sky passes' samples per pixel (the sun's depth pass has one).
+    multisample: wgpu::MultisampleState,
 }
 
 impl WorldShader<'_> {
@@ -190,7 +192,7 @@ impl WorldShader<'_> {
                 },
                 primitive,
                 depth_stencil: Some(depth),
-                multisample: Default::default(),
+                multisample: self.multisample,
                 fragment: Some(wgpu::FragmentState {
                     module: &self.module,
                     entry_point: Some(fs),
@@ -215,6 +217,7 @@ impl Pipelines {
         layouts: &Layouts,
         hdr_format: wgpu::TextureFormat,
         supersample: u32,
+        multisample: u32,
     ) -> (Pipelines, wgpu::RenderPipeline) {
         let pipeline_layout = |label, groups: &[Option<&wgpu::BindGroupLayout>]| {
             device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -232,6 +235,10 @@ impl Pipelines {
             }),
             layout: pipeline_layout("world", &[globals, model, Some(&layouts.material)]),
             hdr_format,
+            multisample: wgpu::MultisampleState {
+                count: multisample,
+                ..Default::default()
+            },
         };
         let sensor_layout = pipeline_layout("sensor", &[Some(&layouts.sensor)]);
         let (sensor, lens_map) = sensor_pipelines(device, &sensor_layout, supersample);

@@ -103,12 +103,18 @@ impl Renderer {
         let k = self.subframes;
         let p = &self.pipelines;
         for (s, (_, pose)) in poses.iter().enumerate() {
+            // Multisampled, the sub-frames add up in the samples, which are resolved
+            // into the perspective render once, after the last.
+            let (view, resolve_target) = match &self.msaa_view {
+                Some(msaa) => (msaa, (s + 1 == poses.len()).then_some(&self.hdr_view)),
+                None => (&self.hdr_view, None),
+            };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("world"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.hdr_view,
+                    view,
                     depth_slice: None,
-                    resolve_target: None,
+                    resolve_target,
                     ops: wgpu::Operations {
                         // Without blending, geometry and sky cover every pixel: nothing
                         // to clear. Blended sub-frames add up from black.
