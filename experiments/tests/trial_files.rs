@@ -236,27 +236,21 @@ fn a_camera_faster_than_the_physics_step_is_rejected() {
 }
 
 #[test]
-fn camera_supersampling_reaches_the_camera_and_is_checked() {
-    let text = format!("{GOOD}\n[camera]\nrate_hz = 15\nsupersample = 2\n");
-    assert_eq!(parse(&text).unwrap().camera_model().supersample, 2);
-    let preset = format!("{GOOD}\n[camera]\nrate_hz = 15\n");
-    assert_eq!(parse(&preset).unwrap().camera_model().supersample, 1);
-    let text = format!("{GOOD}\n[camera]\nrate_hz = 15\nsupersample = 5\n");
-    let e = parse(&text).expect_err("5 samples per axis");
-    assert_eq!(e.field(), Some("camera.supersample"), "{e}");
-    assert!(e.to_string().contains("1..=4"), "{e}");
-}
-
-#[test]
-fn camera_multisampling_reaches_the_camera_and_is_checked() {
-    let text = format!("{GOOD}\n[camera]\nrate_hz = 15\nmultisample = 4\n");
-    assert_eq!(parse(&text).unwrap().camera_model().multisample, 4);
-    let preset = format!("{GOOD}\n[camera]\nrate_hz = 15\n");
-    assert_eq!(parse(&preset).unwrap().camera_model().multisample, 1);
-    let text = format!("{GOOD}\n[camera]\nrate_hz = 15\nmultisample = 2\n");
-    let e = parse(&text).expect_err("2 samples");
-    assert_eq!(e.field(), Some("camera.multisample"), "{e}");
-    assert!(e.to_string().contains("1 or 4"), "{e}");
+fn camera_anti_aliasing_settings_reach_the_camera_and_are_checked() {
+    type Get = fn(&qualnav_sim::camera::CameraModel) -> u32;
+    let cases: [(&str, u32, u32, &str, Get); 2] = [
+        ("supersample", 2, 5, "1..=4", |c| c.supersample),
+        ("multisample", 4, 2, "1 or 4", |c| c.multisample),
+    ];
+    for (field, good, bad, expected, get) in cases {
+        let with = |v: u32| format!("{GOOD}\n[camera]\nrate_hz = 15\n{field} = {v}\n");
+        assert_eq!(get(&parse(&with(good)).unwrap().camera_model()), good);
+        let preset = format!("{GOOD}\n[camera]\nrate_hz = 15\n");
+        assert_eq!(get(&parse(&preset).unwrap().camera_model()), 1);
+        let e = parse(&with(bad)).expect_err(field);
+        assert_eq!(e.field(), Some(format!("camera.{field}").as_str()), "{e}");
+        assert!(e.to_string().contains(expected), "{e}");
+    }
 }
 
 #[test]
