@@ -340,7 +340,16 @@ fn a_run_killed_at_any_moment_leaves_the_previous_result_or_nothing() {
                 .filter(|n| n.contains(".qualnav-tmp."))
                 .collect();
             if signal == libc::SIGINT && !status.success() {
-                assert_eq!(status.code(), Some(130), "Ctrl-C exits with 130");
+                // A Ctrl-C that comes before the handler is installed (while the
+                // process is still starting: a loaded machine can stretch that past
+                // the earliest moment tried here) ends it by the signal itself, before
+                // it has written anything; afterwards the handler exits with 130.
+                use std::os::unix::process::ExitStatusExt as _;
+                let before_the_handler = status.signal() == Some(libc::SIGINT);
+                assert!(
+                    before_the_handler || status.code() == Some(130),
+                    "Ctrl-C exits with 130, got {status:?}"
+                );
                 assert!(leftovers.is_empty(), "Ctrl-C left {leftovers:?}");
             }
         }
