@@ -164,13 +164,18 @@ impl RerunPlan {
         self.file.is_some() || self.per_trial_file || self.spawn
     }
 
-    /// The options a recording is opened with; a per-trial file lies in `dir`.
+    /// The options a recording is opened with; a per-trial file lies in `trial_dir`
+    /// (None: before the trial's directory exists, so without it).
     #[cfg(feature = "rerun")]
-    fn options(&self, dir: &Path) -> qualnav_experiments::recording::RecordingOptions {
-        let file = match (&self.file, self.per_trial_file) {
+    fn options(
+        &self,
+        trial_dir: Option<&Path>,
+    ) -> qualnav_experiments::recording::RecordingOptions {
+        let per_trial = trial_dir.filter(|_| self.per_trial_file);
+        let file = match (&self.file, per_trial) {
             (Some(f), _) => Some(f.clone()),
-            (None, true) => Some(dir.join("recording.rrd")),
-            (None, false) => None,
+            (None, Some(dir)) => Some(dir.join("recording.rrd")),
+            (None, None) => None,
         };
         qualnav_experiments::recording::RecordingOptions {
             file,
@@ -185,14 +190,8 @@ impl RerunPlan {
     /// run makes itself, so there is nothing to check for them.
     fn check(&self) -> anyhow::Result<()> {
         #[cfg(feature = "rerun")]
-        qualnav_experiments::recording::check_options(
-            &qualnav_experiments::recording::RecordingOptions {
-                file: self.file.clone(),
-                spawn_viewer: self.spawn,
-                image_every: self.every,
-            },
-        )
-        .context("Rerun recording: nothing was run")?;
+        qualnav_experiments::recording::check_options(&self.options(None))
+            .context("Rerun recording: nothing was run")?;
         Ok(())
     }
 }
@@ -329,7 +328,7 @@ fn record_trial(
     if plan.per_trial_file {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let options = plan.options(dir);
+    let options = plan.options(Some(dir));
     let file = options.file.clone();
     let mut recorder = Recorder::new(&spec.name, &options).with_context(|| {
         format!(

@@ -204,17 +204,14 @@ impl Renderer {
         };
         let hdr_view = target("hdr", hdr_format, attach | sampled);
         // With multisampling the world is drawn into a target of `samples` samples per
-        // pixel (and its depth), resolved into `hdr_view` at the end of the last pass.
+        // pixel, resolved into `hdr_view` at the end of the last pass; the depth has the
+        // world's samples per pixel either way.
         let multisampled = |label, format| {
             resources::multisampled_target(device, label, render_size, format, attach, samples)
                 .create_view(&Default::default())
         };
         let msaa_view = (samples > 1).then(|| multisampled("hdr msaa", hdr_format));
-        let depth_view = if samples > 1 {
-            multisampled("depth msaa", DEPTH_FORMAT)
-        } else {
-            target("depth", DEPTH_FORMAT, attach)
-        };
+        let depth_view = multisampled("depth", DEPTH_FORMAT);
         let (sensor, lens_map) = SensorPass::new(device, camera, &layouts.sensor, &hdr_view);
         let material = MaterialParts {
             layout: layouts.material,
