@@ -115,13 +115,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let secs = start.elapsed().as_secs_f64();
         outln!(
             "{n} frames {width}x{height} in {secs:.3} s: {:.1} frames/s ({:.2} ms/frame); \
-             adapter {}; {} triangles, {} textured objects, render target {:?}",
+             adapter {}; {} triangles, {} textured objects, render target {:?}; gain {:.2}",
             n as f64 / secs,
             1000.0 * secs / n as f64,
             renderer.gpu().describe(),
             renderer.triangles,
             renderer.textured_objects,
             renderer.render_size(),
+            renderer.gain(),
         )?;
     }
     if let Some(out) = &args.out {

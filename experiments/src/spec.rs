@@ -115,6 +115,10 @@ pub struct CameraSpec {
     /// Rasteriser samples per pixel, 1 or 4 (preset's when absent): multisample
     /// anti-aliasing of the edges between surfaces, cheaper than `supersample`.
     pub multisample: Option<u32>,
+    /// The largest gain reached by lengthening the exposure (preset's when absent):
+    /// beyond it the auto-gain is analog gain, which amplifies the sensor's noise with
+    /// the signal, so a dim scene stays noisy however bright it is made.
+    pub max_exposure_gain: Option<f64>,
 }
 
 impl Default for CameraSpec {
@@ -127,6 +131,7 @@ impl Default for CameraSpec {
             rate_hz: 15.0,
             supersample: None,
             multisample: None,
+            max_exposure_gain: None,
         }
     }
 }
@@ -343,6 +348,9 @@ impl TrialSpec {
         if let Some(n) = self.camera.multisample {
             model.multisample = n;
         }
+        if let Some(g) = self.camera.max_exposure_gain {
+            model.max_exposure_gain = g;
+        }
         model.seed = self.seed;
         model
     }
@@ -432,6 +440,9 @@ impl TrialSpec {
                 "camera.multisample",
                 format!("expected 1 or 4 samples per pixel, got {n}"),
             ));
+        }
+        if let Some(g) = self.camera.max_exposure_gain {
+            positive("camera.max_exposure_gain", g)?;
         }
         positive("camera.rate_hz", self.camera.rate_hz)?;
         self.base.validate().map_err(|e| invalid("base", e))?;

@@ -246,10 +246,30 @@ fn camera_anti_aliasing_settings_reach_the_camera_and_are_checked() {
         let with = |v: u32| format!("{GOOD}\n[camera]\nrate_hz = 15\n{field} = {v}\n");
         assert_eq!(get(&parse(&with(good)).unwrap().camera_model()), good);
         let preset = format!("{GOOD}\n[camera]\nrate_hz = 15\n");
-        assert_eq!(get(&parse(&preset).unwrap().camera_model()), 1);
+        let webcam = qualnav_sim::camera::CameraModel::webcam();
+        assert_eq!(get(&parse(&preset).unwrap().camera_model()), get(&webcam));
         let e = parse(&with(bad)).expect_err(field);
         assert_eq!(e.field(), Some(format!("camera.{field}").as_str()), "{e}");
         assert!(e.to_string().contains(expected), "{e}");
+    }
+}
+
+#[test]
+fn the_longest_exposure_reaches_the_camera_and_is_checked() {
+    let with = |v: &str| format!("{GOOD}\n[camera]\nrate_hz = 15\nmax_exposure_gain = {v}\n");
+    let model = parse(&with("4.5")).unwrap().camera_model();
+    assert_eq!(model.max_exposure_gain, 4.5);
+    assert_eq!(model.analog_gain(9.0), 2.0);
+    for bad in ["0", "-1", "nan"] {
+        let text = with(bad);
+        let e = parse(&text).expect_err(bad);
+        assert_eq!(e.field(), Some("camera.max_exposure_gain"), "{e}");
+        let line = text
+            .lines()
+            .position(|l| l.starts_with("max_exposure"))
+            .unwrap()
+            + 1;
+        assert_eq!(e.line(), Some(line), "{e}");
     }
 }
 

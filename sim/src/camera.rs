@@ -259,6 +259,12 @@ pub struct CameraModel {
     /// Shot noise, standard deviation at full scale (it grows as the square root of the
     /// signal), fraction of full scale.
     pub shot_noise: f64,
+    /// The largest gain reached by lengthening the exposure alone. Beyond it the gain is
+    /// the sensor's analog gain, which amplifies the read and shot noise with the signal
+    /// (a camera's auto-exposure lengthens the exposure to the frame period first, then
+    /// raises the gain): a dim scene brightened by gain stays as noisy as it was dim.
+    /// The presets take unit gain as half the longest exposure, so 2.
+    pub max_exposure_gain: f64,
     /// Seed of the sensor noise.
     pub seed: u64,
     pub motion_blur: Option<MotionBlur>,
@@ -270,7 +276,9 @@ pub struct CameraModel {
     /// the edges between surfaces are integrated over the pixel as a sensor does, while
     /// the textures inside surfaces are filtered already (mip-mapped). At one sample an
     /// edge steps a whole pixel under a subpixel motion. Cheaper than `supersample`,
-    /// which shades every sample.
+    /// which shades every sample. The webcam and machine-vision presets use 4 (their
+    /// pixels integrate light, and aliased edges cost tracks: results/README.md); the
+    /// ideal camera point-samples.
     pub multisample: u32,
 }
 
@@ -301,10 +309,11 @@ impl CameraModel {
             auto_gain: Some(AutoGain::default()),
             read_noise: 0.012,
             shot_noise: 0.02,
+            max_exposure_gain: 2.0,
             seed: 1,
             motion_blur: None,
             supersample: 1,
-            multisample: 1,
+            multisample: 4,
         }
     }
 
@@ -325,10 +334,11 @@ impl CameraModel {
             }),
             read_noise: 0.004,
             shot_noise: 0.008,
+            max_exposure_gain: 2.0,
             seed: 1,
             motion_blur: None,
             supersample: 1,
-            multisample: 1,
+            multisample: 4,
         }
     }
 
@@ -346,11 +356,17 @@ impl CameraModel {
             auto_gain: None,
             read_noise: 0.0,
             shot_noise: 0.0,
+            max_exposure_gain: 2.0,
             seed: 0,
             motion_blur: None,
             supersample: 1,
             multisample: 1,
         }
+    }
+
+    /// The part of `gain` that is the sensor's analog gain (≥ 1), amplifying its noise.
+    pub fn analog_gain(&self, gain: f64) -> f64 {
+        (gain / self.max_exposure_gain).max(1.0)
     }
 
     /// A preset by name (`webcam`, `machine-vision`, `ideal`).
@@ -505,6 +521,9 @@ impl CameraModel {
         }
         if !(self.exposure_gain > 0.0 && self.exposure_gain.is_finite()) {
             return Err("exposure_gain must be > 0".into());
+        }
+        if !(self.max_exposure_gain > 0.0 && self.max_exposure_gain.is_finite()) {
+            return Err("max_exposure_gain must be > 0".into());
         }
         if !(in01(self.read_noise) && in01(self.shot_noise)) {
             return Err("read_noise and shot_noise must be in 0..=1".into());

@@ -432,11 +432,12 @@ fn same_inputs_give_identical_frames() {
 }
 
 /// Mean and standard deviation of the gray level the sensor model gives a flat surface
-/// of linear radiance `signal`, by Monte Carlo: per channel read plus shot noise
-/// (σ² = read² + shot² · signal) drawn as the sensor draws it (the sum of four uniform
-/// bytes, centred and scaled to unit variance), clipped, sRGB-encoded, rounded to 8
-/// bits, then the renderer's luma of the three channels.
-fn modelled_gray(signal: f64, read: f64, shot: f64) -> (f64, f64) {
+/// of exposed linear radiance `signal` at analog gain `analog`, by Monte Carlo: per
+/// channel read plus shot noise at the sensor, amplified with the signal by the analog
+/// gain (σ² = a² read² + a shot² · signal), drawn as the sensor draws it (the sum of four
+/// uniform bytes, centred and scaled to unit variance), clipped, sRGB-encoded, rounded to
+/// 8 bits, then the renderer's luma of the three channels.
+fn modelled_gray(signal: f64, read: f64, shot: f64, analog: f64) -> (f64, f64) {
     let mut state = 0x2545_f491_4f6c_dd1du64;
     let mut byte = || {
         state ^= state << 13;
@@ -444,7 +445,7 @@ fn modelled_gray(signal: f64, read: f64, shot: f64) -> (f64, f64) {
         state ^= state << 17;
         (state >> 56) as f64
     };
-    let sigma = (read * read + shot * shot * signal).sqrt();
+    let sigma = (analog * analog * read * read + analog * shot * shot * signal).sqrt();
     let n = 200_000;
     let (mut sum, mut sum2) = (0.0, 0.0);
     for _ in 0..n {
@@ -464,34 +465,51 @@ fn modelled_gray(signal: f64, read: f64, shot: f64) -> (f64, f64) {
 #[test]
 fn sensor_noise_has_the_modelled_mean_and_spread() {
     // The webcam's noise on a pinhole camera without vignetting or auto-gain, looking at a
-    // flat, evenly lit gray wall: every pixel sees the same radiance.
+    // flat, evenly lit gray wall: every pixel sees the same radiance. Up to the longest
+    // exposure (gain 2 here) the gain only brightens; beyond it the analog gain amplifies
+    // the noise too, so a dim wall exposed to the same gray is noisier.
     let webcam = CameraModel::webcam();
-    let cam = CameraModel {
-        read_noise: webcam.read_noise,
-        shot_noise: webcam.shot_noise,
-        seed: 7,
-        ..exact_camera(160, 120, 60.0)
-    };
-    for signal in [0.02, 0.1, 0.4] {
-        // Ambient only, on a wall of albedo 0.5.
-        let mut r = Renderer::new(&wall_scene(0.0, 2.0 * signal, ""), &cam).unwrap();
+    // The amplified cases sit on 8-bit steps of the render's storage (25/255, 102/255),
+    // so its rounding does not shift their mean, which the larger noise would magnify.
+    let step = 1.0 / 255.0;
+    for (gain, signal) in [
+        (1.0, 0.02),
+        (1.0, 0.1),
+        (1.0, 0.4),
+        (2.0, 25.0 * step),
+        (8.0, 25.0 * step),
+        (8.0, 102.0 * step),
+    ] {
+        let cam = CameraModel {
+            read_noise: webcam.read_noise,
+            shot_noise: webcam.shot_noise,
+            exposure_gain: gain,
+            max_exposure_gain: 2.0,
+            seed: 7,
+            ..exact_camera(160, 120, 60.0)
+        };
+        let analog = cam.analog_gain(gain);
+        assert_eq!(analog, (gain / 2.0).max(1.0));
+        // Ambient only, on a wall of albedo 0.5, dim enough that the gain exposes it to
+        // `signal`.
+        let mut r = Renderer::new(&wall_scene(0.0, 2.0 * signal / gain, ""), &cam).unwrap();
         let f = r.render(&Pose3::IDENTITY, 0.0).unwrap();
         let px: Vec<f64> = f.gray.pixels().iter().map(|&v| v as f64).collect();
         let mean = px.iter().sum::<f64>() / px.len() as f64;
         let sd = (px.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / px.len() as f64).sqrt();
-        let (model_mean, model_sd) = modelled_gray(signal, cam.read_noise, cam.shot_noise);
+        let (model_mean, model_sd) = modelled_gray(signal, cam.read_noise, cam.shot_noise, analog);
         // The render stores radiance in 8 bits before the noise is added: the mean may be
         // off by what half a step of 1/255 (linear) moves the gray level, plus 0.3 for
         // the Monte Carlo's and the luma's rounding.
         let half_step = 255.0 * (srgb_encode(signal + 0.5 / 255.0) - srgb_encode(signal));
         assert!(
             (mean - model_mean).abs() < half_step + 0.3,
-            "signal {signal}: mean gray {mean:.2}, model {model_mean:.2} (± {:.2})",
+            "gain {gain}, signal {signal}: mean gray {mean:.2}, model {model_mean:.2} (± {:.2})",
             half_step + 0.3
         );
         assert!(
             (sd / model_sd - 1.0).abs() < 0.06,
-            "signal {signal}: gray σ {sd:.3}, model {model_sd:.3}"
+            "gain {gain}, signal {signal}: gray σ {sd:.3}, model {model_sd:.3}"
         );
     }
 }

@@ -315,6 +315,11 @@ fn trial_summary_links_the_plots_and_the_recording() {
         assert!(md.contains(&format!("]({s})")), "summary lacks {s}:\n{md}");
     }
     assert!(!md.contains(".rrd"), "{md}");
+    // The synthetic route stores 3 features per segment.
+    assert!(
+        md.contains("| features stored per taught segment, mean | — | 3.0 |"),
+        "{md}"
+    );
     let md = trial_md(&synthetic(3), Some(Path::new("recording.rrd")));
     for s in ["[`recording.rrd`](recording.rrd)", "rerun recording.rrd"] {
         assert!(md.contains(s), "summary lacks {s}:\n{md}");

@@ -215,6 +215,13 @@ pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
         "| progress along the taught path | — | {:.0} % |",
         100.0 * m.progress
     );
+    // Few stored features is how a world too dark or too bare to teach shows (paper §V-B,
+    // dusk): each replay segment starts from what its segment stored.
+    let _ = writeln!(
+        s,
+        "| features stored per taught segment, mean | — | {:.1} |",
+        r.teach.mean_features
+    );
     let _ = writeln!(
         s,
         "| frames teach + replay | — | {} + {} |\n",

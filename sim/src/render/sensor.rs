@@ -229,7 +229,12 @@ impl Renderer {
                 1.0,
                 c.vignetting as f32,
             ],
-            noise: [c.read_noise as f32, c.shot_noise as f32, 0.0, 0.0],
+            noise: [
+                c.read_noise as f32,
+                c.shot_noise as f32,
+                c.analog_gain(self.gain) as f32,
+                0.0,
+            ],
             // The per-frame part of the shader's noise hash (see sensor.wgsl).
             seed: [pcg(seed[0] ^ pcg(seed[1])), 0, 0, 0],
         }

@@ -17,7 +17,7 @@ struct Sensor {
     lens: vec4<f32>,
     // x: render focal px, y: supersample, z: gain, w: vignetting.
     render: vec4<f32>,
-    // x: read noise, y: shot noise.
+    // x: read noise, y: shot noise (fractions of full scale at the sensor), z: analog gain.
     noise: vec4<f32>,
     // x: the frame's noise seed, already hashed on the CPU (`pcg(seed.x ^ pcg(seed.y))`:
     // the same for every pixel, so not worth hashing 76,800 times).
@@ -98,11 +98,16 @@ fn fs_sensor(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let c_out = s.size.xy * 0.5;
     let r = length((frag.xy - c_out) / c_out) * 0.70710678;
     var lin = sum * (s.render.z * (1.0 - s.render.w * r * r) / f32(SS * SS));
-    // Sensor noise per channel: read noise plus shot noise growing with sqrt(signal).
+    // Sensor noise per channel: read noise plus shot noise growing with sqrt(signal),
+    // both at the sensor, before the analog gain `a` (noise.z, ≥ 1), which amplifies
+    // them with the signal: with the sensor signal e = lin / a,
+    // sigma_out = a sqrt(r² + k² e) = sqrt(a² r² + a k² lin). So a dark scene brightened
+    // by gain stays noisy, and its contrast fades into the noise (paper §V-B, dusk).
     // Always computed (sigma is 0 for a noiseless camera, which adds exactly 0): on
     // llvmpipe a branch around this costs more than the noise itself, taken or not.
     let base = pcg(u32(pixel.x) + pcg(u32(pixel.y) + s.seed.x));
-    let sigma = sqrt(s.noise.x * s.noise.x + s.noise.y * s.noise.y * max(lin, vec3<f32>(0.0)));
+    let a = s.noise.z;
+    let sigma = sqrt(a * a * (s.noise.x * s.noise.x) + a * (s.noise.y * s.noise.y * max(lin, vec3<f32>(0.0))));
     let n = vec3<f32>(gauss(base), gauss(pcg(base ^ 0x68e31da4u)), gauss(pcg(base ^ 0xb5297a4du)));
     lin = lin + sigma * n;
     // Limited dynamic range: clip, then the target's sRGB encoding and 8-bit rounding.
