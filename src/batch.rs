@@ -6,44 +6,23 @@ use crate::console::note;
 use crate::interrupt;
 use qualnav_files::StagedDir;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::Args as ClapArgs;
 use qualnav_experiments::report::{self, SeedRuns, SummaryRow};
 use qualnav_experiments::{
-    NoObserver, Progress, QUICK_LENGTH_M, TrialSpec, discover, run_trial_in_scene,
+    NoObserver, QUICK_LENGTH_M, TrialResult, TrialSpec, discover, run_trial_on,
 };
+use qualnav_sim::render::Gpu;
 
 use crate::progress::TrialBars;
-use qualnav_scenes::Scene;
+use rerun_plan::{RerunPlan, record_trial, with_rerun_help};
 
-/// What `--help` says about Rerun recordings (with the `rerun` feature).
-#[cfg(feature = "rerun")]
-const RERUN_HELP: &str = "
-Rerun recordings (--rerun): the whole trial on simulated time, teaching on the timelines
-teach_time / teach_frame, the replay on replay_time / replay_frame. In 3D (world/...): the
-scene's ground and objects, the waypoints, the ground-truth robot pose (world/teach/robot,
-world/replay/robot), the taught path (world/taught_path) and the replayed path; the camera
-image of each frame (teach/camera/image, replay/camera/image; gray JPEG, about 8 kB a
-320x240 frame) with the features coloured by their vote (turn left red, turn right blue,
-no vote gray, lost yellow), lines to their milestone-image positions and, at segment
-starts, the milestone positions (green); on the replay's timelines also the milestone
-image the replay is heading for (replay/milestone_view, the segment's last teaching
-frame, with the same features in the same colours) and where the teacher took it
-(world/milestone/robot); scalars over time: N_L, N_R (replay/votes), tracked and stored
-features, MSE against the milestone (replay/mse_px2) with the milestones marked
-(replay/milestones), eq. (1)'s y per feature (replay/y/<feature>), segment, command (turn
-rate, forward speed) and the distance to the taught path (replay/error_m); events
-(milestones, acquisitions, state changes) and the trial's summary. --rerun-every N logs
-the images and features only every N-th frame (and at segment starts).
-Open a recording with `rerun FILE.rrd` (the viewer: `pip install rerun-sdk==0.36.3`, the
-version the recordings are written with): it opens on a layout for the replay, on
-replay_frame: the 3D world, the milestone image and the replay camera side by side, and
-the plots of Figs. 5 and 8.";
-#[cfg(not(feature = "rerun"))]
-const RERUN_HELP: &str = "
-Built without the `rerun` feature: no Rerun recordings (build with `--features rerun`).";
+mod rerun_plan;
+use qualnav_scenes::Scene;
 
 /// What `qualnav batch --help` adds below the options.
 const BATCH_HELP: &str = "\
@@ -67,6 +46,7 @@ Examples:
   qualnav batch                          every experiments/*.toml into results/
   qualnav batch --quick --out /tmp/q     smoke run: each trial cut to its first 3 m
   qualnav batch --seeds 3 --out /tmp/s   each trial with 3 noise seeds, and how many finished
+  qualnav batch --jobs 1                 one trial at a time (e.g. to time each trial alone)
   qualnav batch experiments/indoor-lab.toml
   qualnav batch --quick --rerun          ... and a Rerun recording per trial (feature rerun)
 
@@ -104,6 +84,13 @@ pub struct Args {
     /// seed is not a verdict.
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     seeds: u32,
+    /// Trials run at once, each on its own rendering device [default: the number of CPU
+    /// cores]. Results do not depend on it (a trial's numbers and files are the same with
+    /// any N); each trial's wall time does, as trials share the machine. On Mesa's
+    /// software rasterisers two at once on two cores finish a batch sooner than one
+    /// (rendering leaves a core partly idle while the navigator and physics run).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    jobs: Option<u32>,
     /// Record each trial to OUT/<trial>/recording.rrd (Rerun; open with `rerun FILE`).
     #[cfg(feature = "rerun")]
     #[arg(long)]
@@ -140,60 +127,6 @@ pub struct RunArgs {
     #[cfg(feature = "rerun")]
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     rerun_every: u32,
-}
-
-/// The help text below the options, with what recordings hold.
-fn with_rerun_help(text: &str) -> String {
-    format!("{text}\n{RERUN_HELP}")
-}
-
-/// Where a trial's Rerun recording goes (nothing without the `rerun` feature).
-#[derive(Clone, Debug, Default)]
-#[cfg_attr(not(feature = "rerun"), allow(dead_code))]
-struct RerunPlan {
-    /// Write this file.
-    file: Option<PathBuf>,
-    /// Batch: write OUT/<trial>/recording.rrd.
-    per_trial_file: bool,
-    spawn: bool,
-    every: u32,
-}
-
-impl RerunPlan {
-    fn wanted(&self) -> bool {
-        self.file.is_some() || self.per_trial_file || self.spawn
-    }
-
-    /// The options a recording is opened with; a per-trial file lies in `trial_dir`
-    /// (None: before the trial's directory exists, so without it).
-    #[cfg(feature = "rerun")]
-    fn options(
-        &self,
-        trial_dir: Option<&Path>,
-    ) -> qualnav_experiments::recording::RecordingOptions {
-        let per_trial = trial_dir.filter(|_| self.per_trial_file);
-        let file = match (&self.file, per_trial) {
-            (Some(f), _) => Some(f.clone()),
-            (None, Some(dir)) => Some(dir.join("recording.rrd")),
-            (None, None) => None,
-        };
-        qualnav_experiments::recording::RecordingOptions {
-            file,
-            spawn_viewer: self.spawn,
-            image_every: self.every,
-        }
-    }
-
-    /// Refuses, before any trial runs or any results directory is made, a recording
-    /// that could not be opened: a `--rerun` file in a missing directory, a
-    /// `--rerun-spawn` without a viewer on PATH. Per-trial files go into directories the
-    /// run makes itself, so there is nothing to check for them.
-    fn check(&self) -> anyhow::Result<()> {
-        #[cfg(feature = "rerun")]
-        qualnav_experiments::recording::check_options(&self.options(None))
-            .context("Rerun recording: nothing was run")?;
-        Ok(())
-    }
 }
 
 /// Loads every trial file and its world, and checks that `out` can take the results,
@@ -235,17 +168,32 @@ fn load_all(paths: &[PathBuf], out: &Path) -> anyhow::Result<Vec<(TrialSpec, Sce
     Ok(specs)
 }
 
+/// What every trial of a batch (or the one of `run`) shares: where its results go, and
+/// how it is run and recorded.
+struct TrialPlan<'a> {
+    out: &'a Path,
+    quick: bool,
+    rerun: &'a RerunPlan,
+}
+
+/// Who runs a trial: a worker with its rendering device and its progress bar.
+struct Worker<'a> {
+    gpu: &'a Arc<Gpu>,
+    bars: &'a TrialBars,
+    slot: usize,
+}
+
 /// Runs one trial and writes its directory; `label` starts its result line, which goes
-/// out through `bars`, like every other line about it.
+/// out through the worker's bars, like every other line about it.
 fn run_one_trial(
     spec: &TrialSpec,
     scene: &Scene,
     label: &str,
-    out: &Path,
-    quick: bool,
-    rerun: &RerunPlan,
-    bars: &TrialBars,
-) -> anyhow::Result<qualnav_experiments::TrialResult> {
+    plan: &TrialPlan,
+    worker: &Worker,
+) -> anyhow::Result<TrialResult> {
+    let TrialPlan { out, quick, rerun } = *plan;
+    let Worker { gpu, bars, slot } = *worker;
     let spec = if quick {
         spec.quick(QUICK_LENGTH_M)
     } else {
@@ -257,15 +205,16 @@ fn run_one_trial(
     let staged = StagedDir::begin(&dir).with_context(|| format!("preparing {}", dir.display()))?;
     let context = || format!("trial {} ({})", spec.name, spec.file.display());
     let (result, recording) = if rerun.wanted() {
-        record_trial(&spec, scene, quick, staged.path(), rerun, &mut |p| {
-            bars.update(p)
+        record_trial(gpu, &spec, scene, quick, staged.path(), rerun, &mut |p| {
+            bars.update(slot, p)
         })?
     } else {
-        let result = run_trial_in_scene(
+        let result = run_trial_on(
+            gpu,
             &spec,
             scene,
             quick,
-            &mut |p| bars.update(p),
+            &mut |p| bars.update(slot, p),
             &mut NoObserver,
             Instant::now(),
         )
@@ -314,55 +263,6 @@ fn run_one_trial(
     Ok(result)
 }
 
-/// Runs the trial with a Rerun recording; returns the result and the file written.
-#[cfg(feature = "rerun")]
-fn record_trial(
-    spec: &TrialSpec,
-    scene: &Scene,
-    quick: bool,
-    dir: &Path,
-    plan: &RerunPlan,
-    progress: &mut dyn FnMut(&Progress),
-) -> anyhow::Result<(qualnav_experiments::TrialResult, Option<PathBuf>)> {
-    use qualnav_experiments::recording::Recorder;
-    if plan.per_trial_file {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let options = plan.options(Some(dir));
-    let file = options.file.clone();
-    let mut recorder = Recorder::new(&spec.name, &options).with_context(|| {
-        format!(
-            "Rerun recording{}",
-            file.as_ref()
-                .map(|f| format!(" {}", f.display()))
-                .unwrap_or_default()
-        )
-    })?;
-    let result = run_trial_in_scene(spec, scene, quick, progress, &mut recorder, Instant::now())
-        .with_context(|| format!("trial {} ({})", spec.name, spec.file.display()))?;
-    let written = recorder.finish(&result).with_context(|| {
-        format!(
-            "finishing the Rerun recording{}",
-            file.as_ref()
-                .map(|f| format!(" {}", f.display()))
-                .unwrap_or_default()
-        )
-    })?;
-    Ok((result, written))
-}
-
-#[cfg(not(feature = "rerun"))]
-fn record_trial(
-    _spec: &TrialSpec,
-    _scene: &Scene,
-    _quick: bool,
-    _dir: &Path,
-    _plan: &RerunPlan,
-    _progress: &mut dyn FnMut(&Progress),
-) -> anyhow::Result<(qualnav_experiments::TrialResult, Option<PathBuf>)> {
-    bail!("this qualnav was built without the `rerun` feature: no recordings")
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     #[cfg(feature = "rerun")]
     let plan = RerunPlan {
@@ -406,44 +306,67 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .collect();
     let started = Instant::now();
     let n = runs.len();
-    let mut results = Vec::new();
-    let mut failed = Vec::new();
-    let mut bars = TrialBars::new(n);
-    for (i, (trial, spec)) in runs.iter().enumerate() {
+    let jobs = args
+        .jobs
+        .map_or_else(default_jobs, |j| j as usize)
+        .clamp(1, n.max(1));
+    let bars = TrialBars::new(n, jobs);
+    let plan = TrialPlan {
+        out: &args.out,
+        quick: args.quick,
+        rerun: &plan,
+    };
+    let run_at = |i: usize, slot: usize, gpu: Result<&Arc<Gpu>, &str>| {
+        let (trial, spec) = &runs[i];
         let label = format!("[{}/{n}] {}", i + 1, spec.name);
-        bars.start(i, &format!("{label} ({} m)", format_len(spec, args.quick)));
-        let scene = &specs[*trial].1;
-        match run_one_trial(spec, scene, &label, &args.out, args.quick, &plan, &bars) {
-            Ok(r) => results.push(Ok(r)),
-            Err(e) => {
-                bars.say(&format!("{label}: error: {e:#}"));
-                failed.push(spec.name.clone());
-                results.push(Err((
-                    spec.name.clone(),
-                    spec.paper.clone(),
-                    format!("{e:#}"),
-                )));
+        bars.start(
+            slot,
+            &format!("{label} ({} m)", format_len(spec, args.quick)),
+        );
+        let result = match gpu {
+            Ok(gpu) => {
+                let worker = Worker {
+                    gpu,
+                    bars: &bars,
+                    slot,
+                };
+                run_one_trial(spec, &specs[*trial].1, &label, &plan, &worker)
+                    .map_err(|e| format!("{e:#}"))
             }
+            Err(e) => Err(format!("rendering device: {e}")),
+        };
+        if let Err(e) = &result {
+            bars.say(&format!("{label}: error: {e}"));
         }
-    }
+        bars.done(slot);
+        result
+    };
+    let results = run_in_parallel(n, jobs, run_at);
+    let failed: Vec<String> = runs
+        .iter()
+        .zip(&results)
+        .filter(|(_, r)| r.is_err())
+        .map(|((_, spec), _)| spec.name.clone())
+        .collect();
     bars.finish();
     let adapter = results
         .iter()
         .find_map(|r| r.as_ref().ok().map(|r| r.adapter.clone()))
         .unwrap_or_else(|| "—".into());
-    let rows: Vec<SummaryRow> = results
+    let rows: Vec<SummaryRow> = runs
         .iter()
-        .map(|r| match r {
+        .zip(&results)
+        .map(|((_, spec), r)| match r {
             Ok(r) => SummaryRow::Ran(r),
-            Err((name, paper, error)) => SummaryRow::Failed {
-                name: name.clone(),
-                paper: paper.clone(),
+            Err(error) => SummaryRow::Failed {
+                name: spec.name.clone(),
+                paper: spec.paper.clone(),
                 error: error.clone(),
             },
         })
         .collect();
     let wall_s = started.elapsed().as_secs_f64();
-    let mut summary = report::summary_md(&rows, args.quick, wall_s, &adapter);
+    let mut summary = report::summary_md(&rows, args.quick, wall_s, jobs, &adapter);
     if args.seeds > 1 {
         let groups: Vec<SeedRuns> = specs
             .iter()
@@ -455,7 +378,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     .iter()
                     .zip(&results)
                     .filter(|((trial, _), _)| *trial == i)
-                    .map(|((_, run), r)| (run.seed, r.as_ref().map_err(|(_, _, e)| e.as_str())))
+                    .map(|((_, run), r)| (run.seed, r.as_ref().map_err(String::as_str)))
                     .collect(),
             })
             .collect();
@@ -468,7 +391,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     qualnav_files::write_atomic(&path, summary.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     note!(
-        "batch: {n} trials in {wall_s:.0} s wall; summary {}",
+        "batch: {n} trials in {wall_s:.0} s wall, {jobs} at a time; summary {}",
         path.display()
     );
     if !failed.is_empty() {
@@ -505,14 +428,70 @@ pub fn run_single(args: RunArgs) -> anyhow::Result<()> {
     #[cfg(not(feature = "rerun"))]
     let plan = RerunPlan::default();
     plan.check()?;
-    let mut bars = TrialBars::new(1);
+    let bars = TrialBars::new(1, 1);
     bars.start(
         0,
         &format!("{} ({} m)", spec.name, format_len(&spec, args.quick)),
     );
-    let result = run_one_trial(
-        &spec, &scene, &spec.name, &args.out, args.quick, &plan, &bars,
-    );
+    let gpu = Gpu::shared()?;
+    let plan = TrialPlan {
+        out: &args.out,
+        quick: args.quick,
+        rerun: &plan,
+    };
+    let worker = Worker {
+        gpu: &gpu,
+        bars: &bars,
+        slot: 0,
+    };
+    let result = run_one_trial(&spec, &scene, &spec.name, &plan, &worker);
     bars.finish();
     result.map(|_| ())
+}
+
+fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Runs `run(i, slot, device)` for every i in 0..n on `jobs` worker threads (slots),
+/// each with its own rendering device (slot 0 the process's shared one), taking the next
+/// i as it becomes free; the results in the order of i. Separate devices keep the
+/// trials' frames apart: on Mesa each has its own queue and rasteriser threads.
+fn run_in_parallel(
+    n: usize,
+    jobs: usize,
+    run: impl Fn(usize, usize, Result<&Arc<Gpu>, &str>) -> Result<TrialResult, String> + Sync,
+) -> Vec<Result<TrialResult, String>> {
+    let next = AtomicUsize::new(0);
+    let results: Vec<Mutex<Option<Result<TrialResult, String>>>> =
+        (0..n).map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for slot in 0..jobs {
+            let (next, results, run) = (&next, &results, &run);
+            scope.spawn(move || {
+                let gpu = if slot == 0 {
+                    Gpu::shared()
+                } else {
+                    Gpu::new().map(Arc::new)
+                }
+                .map_err(|e| e.to_string());
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= n {
+                        break;
+                    }
+                    let result = run(i, slot, gpu.as_ref().map_err(String::as_str));
+                    *results[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(result);
+                }
+            });
+        }
+    });
+    results
+        .into_iter()
+        .map(|r| {
+            r.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .expect("every trial index is taken by a worker")
+        })
+        .collect()
 }

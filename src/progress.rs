@@ -3,6 +3,7 @@
 //! files) the bars are hidden and only the lines a command says get out — one per trial
 //! or run — so logs stay short. Results go to stdout and files, never here.
 
+use std::sync::Mutex;
 use std::time::Duration;
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -55,63 +56,101 @@ pub fn describe(p: &Progress) -> String {
     }
 }
 
-/// The bars of `batch` and `run`: with several trials, one for the batch (trial k of
-/// N, its ETA from the trials done and the current one's progress) and one for the
-/// trial now running (phase, segment, frame, simulated time, ETA).
+/// The bars of `batch` and `run`: with several trials, one for the batch (trials done of
+/// N, its ETA from the trials done and the running ones' progress) and one per trial now
+/// running — `batch --jobs` of them at once — with its phase, segment, frame, simulated
+/// time and ETA. Workers share it: every method takes `&self`.
 pub struct TrialBars {
     multi: MultiProgress,
     batch: Option<ProgressBar>,
-    trial: ProgressBar,
+    slots: Vec<ProgressBar>,
     count: usize,
-    index: usize,
+    state: Mutex<BatchState>,
+}
+
+/// Where the batch stands, in steps (thousandths of a trial).
+struct BatchState {
+    finished: usize,
+    /// The running trial's steps done, per slot (0 when the slot is idle).
+    running: Vec<u64>,
 }
 
 impl TrialBars {
-    pub fn new(count: usize) -> Self {
+    /// Bars for `count` trials run `slots` at a time.
+    pub fn new(count: usize, slots: usize) -> Self {
+        let slots = slots.max(1);
         let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
         let batch = (count > 1).then(|| {
             let bar = multi.add(ProgressBar::new(count as u64 * TRIAL_STEPS));
-            bar.set_style(style("{bar:30} trial {msg} [{elapsed_precise}, ETA {eta}]"));
+            bar.set_style(style(
+                "{bar:30} trials {msg} [{elapsed_precise}, ETA {eta}]",
+            ));
             bar
         });
-        let trial = multi.add(ProgressBar::new(TRIAL_STEPS));
-        trial.set_style(style("{bar:30} {prefix}: {msg} [ETA {eta}]"));
-        trial.enable_steady_tick(Duration::from_millis(500));
+        let slots = (0..slots)
+            .map(|_| {
+                let bar = multi.add(ProgressBar::new(TRIAL_STEPS));
+                bar.set_style(style("{bar:30} {prefix}: {msg} [ETA {eta}]"));
+                bar.enable_steady_tick(Duration::from_millis(500));
+                bar
+            })
+            .collect::<Vec<_>>();
+        let state = Mutex::new(BatchState {
+            finished: 0,
+            running: vec![0; slots.len()],
+        });
         TrialBars {
             multi,
             batch,
-            trial,
+            slots,
             count,
-            index: 0,
+            state,
         }
     }
 
-    /// Trial `index` (0-based) starts; `label` names it.
-    pub fn start(&mut self, index: usize, label: &str) {
-        self.index = index;
-        self.trial.set_prefix(label.to_string());
-        self.trial.set_message("starting");
-        self.trial.set_position(0);
-        self.trial.reset_eta();
-        if let Some(b) = &self.batch {
-            b.set_message(format!("{}/{}", index + 1, self.count));
-            b.set_position(index as u64 * TRIAL_STEPS);
-        }
+    /// A trial starts in `slot`; `label` names it.
+    pub fn start(&self, slot: usize, label: &str) {
+        let bar = &self.slots[slot];
+        bar.set_prefix(label.to_string());
+        bar.set_message("starting");
+        bar.set_position(0);
+        bar.reset_eta();
+        self.set_batch(|s| s.running[slot] = 0);
     }
 
-    /// A frame of the running trial. Teaching and replay take about as long (the same
-    /// path, similar speeds), so each is half the trial.
-    pub fn update(&self, p: &Progress) {
-        if self.trial.is_hidden() {
+    /// A frame of the trial running in `slot`. Teaching and replay take about as long
+    /// (the same path, similar speeds), so each is half the trial.
+    pub fn update(&self, slot: usize, p: &Progress) {
+        let bar = &self.slots[slot];
+        if bar.is_hidden() {
             return;
         }
         let half = if p.phase == "replay" { 0.5 } else { 0.0 };
         let done = ((half + 0.5 * p.fraction()) * TRIAL_STEPS as f64) as u64;
-        self.trial.set_position(done);
-        self.trial.set_message(describe(p));
-        if let Some(b) = &self.batch {
-            b.set_position(self.index as u64 * TRIAL_STEPS + done);
-        }
+        bar.set_position(done);
+        bar.set_message(describe(p));
+        self.set_batch(|s| s.running[slot] = done);
+    }
+
+    /// The trial in `slot` is over (finished, lost or failed).
+    pub fn done(&self, slot: usize) {
+        self.slots[slot].set_message("done");
+        self.set_batch(|s| {
+            s.running[slot] = 0;
+            s.finished += 1;
+        });
+    }
+
+    fn set_batch(&self, change: impl FnOnce(&mut BatchState)) {
+        let Some(b) = &self.batch else { return };
+        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        change(&mut s);
+        let running = s.running.iter().filter(|&&d| d > 0).count();
+        b.set_position(s.finished as u64 * TRIAL_STEPS + s.running.iter().sum::<u64>());
+        b.set_message(format!(
+            "{}/{} done, {running} running",
+            s.finished, self.count
+        ));
     }
 
     /// Prints `line` above the bars (plainly when they are hidden).
@@ -125,7 +164,9 @@ impl TrialBars {
 
     /// Removes the bars from the terminal.
     pub fn finish(self) {
-        self.trial.finish_and_clear();
+        for bar in &self.slots {
+            bar.finish_and_clear();
+        }
         if let Some(b) = &self.batch {
             b.finish_and_clear();
         }

@@ -3,7 +3,8 @@
 //! 9) out, and with the `rerun` feature a Rerun recording; a `--rerun` file in a missing
 //! directory and `--rerun-spawn` without a viewer are refused before the trial runs; a
 //! bad trial
-//! file is refused with its file, line and field, a non-zero exit, and nothing written.
+//! file is refused with its file, line and field, a non-zero exit, and nothing written;
+//! trials run at once (`--jobs`) write what they write one at a time.
 //! Needs an off-screen wgpu adapter (llvmpipe/lavapipe where there is no GPU).
 
 use std::path::{Path, PathBuf};
@@ -145,6 +146,43 @@ fn batch_with_seeds_runs_every_seed_and_counts_the_finished_ones() {
         .output()
         .unwrap();
     assert!(!refused.status.success());
+}
+
+/// `--jobs 2` runs two trials at once, each on its own rendering device, and writes the
+/// very trajectories and decisions that one at a time writes: a trial's result depends
+/// on the trial alone, not on what else the machine renders meanwhile.
+#[test]
+fn trials_run_at_once_write_what_one_at_a_time_writes() {
+    let outs: Vec<tempfile::TempDir> = ["2", "1"]
+        .iter()
+        .map(|jobs| {
+            let out = tempfile::tempdir().unwrap();
+            let status = qualnav()
+                .arg("batch")
+                .arg(tiny())
+                .args(["--seeds", "2", "--jobs", jobs, "--out"])
+                .arg(out.path())
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&status.stderr);
+            assert!(status.status.success(), "{stderr}");
+            assert!(stderr.contains(&format!("{jobs} at a time")), "{stderr}");
+            out
+        })
+        .collect();
+    for seed in ["seed-3", "seed-4"] {
+        for file in ["trajectory.csv", "decisions.csv"] {
+            let read = |out: &tempfile::TempDir| {
+                std::fs::read(out.path().join("tiny").join(seed).join(file)).unwrap()
+            };
+            assert!(
+                read(&outs[0]) == read(&outs[1]),
+                "{seed}/{file} differs between --jobs 2 and --jobs 1"
+            );
+        }
+    }
+    let summary = std::fs::read_to_string(outs[0].path().join("summary.md")).unwrap();
+    assert!(summary.contains("2 trial(s) at a time"), "{summary}");
 }
 
 #[test]

@@ -32,7 +32,7 @@ use std::path::{Path, PathBuf};
 
 pub use runner::{
     NoObserver, Outcome, Progress, RunError, TrialObserver, TrialResult, run_trial,
-    run_trial_in_scene, run_trial_observed,
+    run_trial_in_scene, run_trial_observed, run_trial_on,
 };
 pub use spec::{SpecError, TrialSpec};
 

@@ -14,6 +14,7 @@
 use std::cell::Cell;
 use std::ops::ControlFlow;
 use std::rc::Rc;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use qualnav::control::Vote;
@@ -26,7 +27,7 @@ use qualnav_scenes::Scene;
 use qualnav_sim::base::{BaseConfig, OdometryConfig};
 use qualnav_sim::census::Census;
 use qualnav_sim::physics::{GroundTruth, P3atConfig, PhysicsConfig, PhysicsError, World};
-use qualnav_sim::render::{RenderError, Renderer};
+use qualnav_sim::render::{Gpu, RenderError, Renderer};
 use qualnav_sim::seam::{self, SeamConfig, SeamError, Simulation};
 use qualnav_sim::teacher::{SimTeacher, TeacherConfig};
 use qualnav_sim::timing::{TimedCamera, TimedRenderer};
@@ -305,8 +306,25 @@ pub fn run_trial_observed(
 }
 
 /// Runs one trial in a world already loaded (a sweep changes the trial's world file
-/// before it runs: `crate::sweep`). `started` is when the trial's wall time began.
+/// before it runs: `crate::sweep`), on the process's shared rendering device. `started`
+/// is when the trial's wall time began.
 pub fn run_trial_in_scene(
+    spec: &TrialSpec,
+    scene: &Scene,
+    quick: bool,
+    progress: &mut dyn FnMut(&Progress),
+    observer: &mut dyn TrialObserver,
+    started: Instant,
+) -> Result<TrialResult, RunError> {
+    let gpu = Gpu::shared()?;
+    run_trial_on(&gpu, spec, scene, quick, progress, observer, started)
+}
+
+/// Runs one trial in a world already loaded, rendering on `gpu`. Trials on different
+/// devices can run at once on different threads (`qualnav batch --jobs`); the result
+/// depends on the trial alone, not on the device's other work.
+pub fn run_trial_on(
+    gpu: &Arc<Gpu>,
     spec: &TrialSpec,
     scene: &Scene,
     quick: bool,
@@ -352,12 +370,10 @@ pub fn run_trial_in_scene(
     )
     .map_err(RunError::SimTeacher)?;
     sim.set_teacher(teacher);
-    let renderer = Renderer::new(scene, &camera_model)?;
+    let renderer = Renderer::with_gpu(gpu.clone(), scene, &camera_model)?;
     let census = Census::new(scene, &camera_model)?;
     let mut tally = CensusTally::new(census);
-    let adapter = qualnav_sim::render::Gpu::shared()
-        .map(|g| g.describe())
-        .unwrap_or_else(|e| e.to_string());
+    let adapter = gpu.describe();
     let (shared, camera, _base, _clock) =
         seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));
     let mut camera = TimedCamera(camera, camera_time.clone());
@@ -437,7 +453,7 @@ pub fn run_trial_in_scene(
         spec.camera.rate_hz,
         limit_s,
     )?;
-    let mut renderer = Renderer::new(scene, &camera_model)?;
+    let mut renderer = Renderer::with_gpu(gpu.clone(), scene, &camera_model)?;
     renderer.set_lighting_delay_s(spec.replay.lighting_delay_s);
     let (shared, camera, mut base, _clock) =
         seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));

@@ -174,7 +174,7 @@ fn tiny_trial_replays_to_the_end_of_the_taught_path_with_small_error() {
     // Three segments across, their y-vs-frame panels above their decision spaces.
     let (w, h) = report::FIG8_PANEL;
     assert_eq!(features.dimensions(), (3 * w, 2 * h));
-    let summary = report::summary_md(&[SummaryRow::Ran(&result)], false, 1.0, &result.adapter);
+    let summary = report::summary_md(&[SummaryRow::Ran(&result)], false, 1.0, 1, &result.adapter);
     assert!(
         summary.contains("| [tiny](tiny/summary.md) |") && summary.contains("**finished**"),
         "{summary}"

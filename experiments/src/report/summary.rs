@@ -16,8 +16,14 @@ pub enum SummaryRow<'a> {
     },
 }
 
-/// The Markdown summary table.
-pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) -> String {
+/// The Markdown summary table; `jobs`: how many trials ran at once.
+pub fn summary_md(
+    rows: &[SummaryRow],
+    quick: bool,
+    wall_s: f64,
+    jobs: usize,
+    adapter: &str,
+) -> String {
     let mut s = String::new();
     s.push_str("# qualnav batch — the paper's trials in simulation\n\n");
     if quick {
@@ -26,7 +32,7 @@ pub fn summary_md(rows: &[SummaryRow], quick: bool, wall_s: f64, adapter: &str) 
     let _ = writeln!(
         s,
         "Error = distance from the replayed ground-truth position to the taught ground-truth path. \
-         Paper numbers from Chen & Birchfield 2006, §V. Renderer adapter: {adapter}. Batch wall time: {wall_s:.0} s.\n"
+         Paper numbers from Chen & Birchfield 2006, §V. Renderer adapter: {adapter}. Batch wall time: {wall_s:.0} s, {jobs} trial(s) at a time.\n"
     );
     s.push_str("| trial | path m | paper: outcome | paper: max / final / <0.2 m | outcome | segments | progress | max error m | final error m | <0.2 m | stops | frames (teach+replay) | wall s (phys / render / nav) |\n");
     s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
