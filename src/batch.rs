@@ -88,7 +88,8 @@ pub struct Args {
     /// cores]. Results do not depend on it (a trial's numbers and files are the same with
     /// any N); each trial's wall time does, as trials share the machine. On Mesa's
     /// software rasterisers two at once on two cores finish a batch sooner than one
-    /// (rendering leaves a core partly idle while the navigator and physics run).
+    /// (rendering leaves a core partly idle while the navigator and physics run). With
+    /// N > 1 the longest trials (by their expected frames) start first.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
     jobs: Option<u32>,
     /// Record each trial to OUT/<trial>/recording.rrd (Rerun; open with `rerun FILE`).
@@ -341,7 +342,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bars.done(slot);
         result
     };
-    let results = run_in_parallel(n, jobs, run_at);
+    // With trials running at once, longest first: a long one taken last would run alone
+    // at the end while the other cores idle. One at a time, in the files' order.
+    let mut order: Vec<usize> = (0..n).collect();
+    let frames = |i: usize| {
+        let spec = &runs[i].1;
+        if args.quick {
+            spec.quick(QUICK_LENGTH_M).expected_frames()
+        } else {
+            spec.expected_frames()
+        }
+    };
+    if jobs > 1 {
+        order.sort_by(|&a, &b| frames(b).total_cmp(&frames(a)));
+    }
+    let results = run_in_parallel(&order, jobs, run_at);
     let failed: Vec<String> = runs
         .iter()
         .zip(&results)
@@ -453,15 +468,17 @@ fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// Runs `run(i, slot, device)` for every i in 0..n on `jobs` worker threads (slots),
-/// each with its own rendering device (slot 0 the process's shared one), taking the next
-/// i as it becomes free; the results in the order of i. Separate devices keep the
-/// trials' frames apart: on Mesa each has its own queue and rasteriser threads.
+/// Runs `run(i, slot, device)` for every i in `order` on `jobs` worker threads
+/// (slots), each with its own rendering device (slot 0 the process's shared one), taking
+/// the next i of `order` as it becomes free; the results in the order of i (`order` is a
+/// permutation of 0..n). Separate devices keep the trials' frames apart: on Mesa each
+/// has its own queue and rasteriser threads.
 fn run_in_parallel(
-    n: usize,
+    order: &[usize],
     jobs: usize,
     run: impl Fn(usize, usize, Result<&Arc<Gpu>, &str>) -> Result<TrialResult, String> + Sync,
 ) -> Vec<Result<TrialResult, String>> {
+    let n = order.len();
     let next = AtomicUsize::new(0);
     let results: Vec<Mutex<Option<Result<TrialResult, String>>>> =
         (0..n).map(|_| Mutex::new(None)).collect();
@@ -475,11 +492,7 @@ fn run_in_parallel(
                     Gpu::new().map(Arc::new)
                 }
                 .map_err(|e| e.to_string());
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= n {
-                        break;
-                    }
+                while let Some(&i) = order.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let result = run(i, slot, gpu.as_ref().map_err(String::as_str));
                     *results[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(result);
                 }

@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 use qualnav::replay::ReplayConfig;
 use qualnav::teach::TeachConfig;
 use qualnav_scenes::toml_locate;
+
+use crate::progress::teach_duration_s;
 use serde::{Deserialize, Serialize};
 
 /// Why a trial file could not be used.
@@ -283,6 +285,16 @@ impl TrialSpec {
             .windows(2)
             .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
             .sum()
+    }
+
+    /// About how many frames a run of this trial renders: the path driven at the
+    /// teaching speeds, then again at the replay speeds, at the camera's rate (a lost
+    /// replay renders fewer). What a batch orders its trials by, longest first.
+    pub fn expected_frames(&self) -> f64 {
+        let wp = &self.teach.waypoints_m;
+        let teach = teach_duration_s(wp, self.teach.forward_mps, self.teach.turn_rate_dps);
+        let replay = teach_duration_s(wp, self.replay.forward_mps, self.replay.turn_rate_dps);
+        self.camera.rate_hz * (teach + replay)
     }
 
     /// The same trial cut to the first `length_m` metres of its path (`--quick`): a

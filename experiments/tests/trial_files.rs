@@ -76,6 +76,24 @@ fn a_minimal_file_gets_the_papers_defaults() {
     assert!((spec.replay_time_limit_s() - 210.0).abs() < 1e-9);
 }
 
+/// What a batch orders its trials by: the path at the teaching speeds, then at the
+/// replay speeds, at the camera's rate; a path with a corner adds its turn at each
+/// phase's turn rate.
+#[test]
+fn the_expected_frames_count_both_phases_at_the_cameras_rate() {
+    let spec = parse(GOOD).unwrap();
+    // 15 Hz × (2 m / 0.1 m/s + 2 m / 0.04 m/s).
+    assert!((spec.expected_frames() - 1050.0).abs() < 1e-9);
+    let cornered = GOOD.replace(
+        "[[0.0, 0.0], [2.0, 0.0]]",
+        "[[0.0, 0.0], [2.0, 0.0], [2.0, 1.0]]",
+    );
+    let spec = parse(&cornered).unwrap();
+    // 15 Hz × (3 m / 0.1 + 90° / 4 °/s + 3 m / 0.04 + 90° / 3 °/s).
+    let want = 15.0 * (30.0 + 22.5 + 75.0 + 30.0);
+    assert!((spec.expected_frames() - want).abs() < 1e-9);
+}
+
 #[test]
 fn nav_overrides_reach_the_navigator_configs() {
     let text = format!("{GOOD}\n[nav.teach]\nsegment_duration_s = 1.2\nmax_features = 30\n");
