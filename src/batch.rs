@@ -345,16 +345,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // With trials running at once, longest first: a long one taken last would run alone
     // at the end while the other cores idle. One at a time, in the files' order.
     let mut order: Vec<usize> = (0..n).collect();
-    let frames = |i: usize| {
-        let spec = &runs[i].1;
-        if args.quick {
-            spec.quick(QUICK_LENGTH_M).expected_frames()
-        } else {
-            spec.expected_frames()
-        }
-    };
     if jobs > 1 {
-        order.sort_by(|&a, &b| frames(b).total_cmp(&frames(a)));
+        let frames: Vec<f64> = runs
+            .iter()
+            .map(|(_, spec)| match args.quick {
+                true => spec.quick(QUICK_LENGTH_M).expected_frames(),
+                false => spec.expected_frames(),
+            })
+            .collect();
+        order.sort_by(|&a, &b| frames[b].total_cmp(&frames[a]));
     }
     let results = run_in_parallel(&order, jobs, run_at);
     let failed: Vec<String> = runs

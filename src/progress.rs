@@ -71,8 +71,8 @@ pub struct TrialBars {
 /// Where the batch stands, in steps (thousandths of a trial).
 struct BatchState {
     finished: usize,
-    /// The running trial's steps done, per slot (0 when the slot is idle).
-    running: Vec<u64>,
+    /// The running trial's steps done, per slot (None when the slot is idle).
+    running: Vec<Option<u64>>,
 }
 
 impl TrialBars {
@@ -97,7 +97,7 @@ impl TrialBars {
             .collect::<Vec<_>>();
         let state = Mutex::new(BatchState {
             finished: 0,
-            running: vec![0; slots.len()],
+            running: vec![None; slots.len()],
         });
         TrialBars {
             multi,
@@ -115,7 +115,7 @@ impl TrialBars {
         bar.set_message("starting");
         bar.set_position(0);
         bar.reset_eta();
-        self.set_batch(|s| s.running[slot] = 0);
+        self.set_batch(|s| s.running[slot] = Some(0));
     }
 
     /// A frame of the trial running in `slot`. Teaching and replay take about as long
@@ -129,14 +129,14 @@ impl TrialBars {
         let done = ((half + 0.5 * p.fraction()) * TRIAL_STEPS as f64) as u64;
         bar.set_position(done);
         bar.set_message(describe(p));
-        self.set_batch(|s| s.running[slot] = done);
+        self.set_batch(|s| s.running[slot] = Some(done));
     }
 
     /// The trial in `slot` is over (finished, lost or failed).
     pub fn done(&self, slot: usize) {
         self.slots[slot].set_message("done");
         self.set_batch(|s| {
-            s.running[slot] = 0;
+            s.running[slot] = None;
             s.finished += 1;
         });
     }
@@ -145,8 +145,8 @@ impl TrialBars {
         let Some(b) = &self.batch else { return };
         let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
         change(&mut s);
-        let running = s.running.iter().filter(|&&d| d > 0).count();
-        b.set_position(s.finished as u64 * TRIAL_STEPS + s.running.iter().sum::<u64>());
+        let running = s.running.iter().flatten().count();
+        b.set_position(s.finished as u64 * TRIAL_STEPS + s.running.iter().flatten().sum::<u64>());
         b.set_message(format!(
             "{}/{} done, {running} running",
             s.finished, self.count

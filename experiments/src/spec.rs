@@ -11,9 +11,9 @@ use std::path::{Path, PathBuf};
 use qualnav::replay::ReplayConfig;
 use qualnav::teach::TeachConfig;
 use qualnav_scenes::toml_locate;
+use serde::{Deserialize, Serialize};
 
 use crate::progress::teach_duration_s;
-use serde::{Deserialize, Serialize};
 
 /// Why a trial file could not be used.
 #[derive(Debug, thiserror::Error)]
