@@ -3,7 +3,7 @@
 //!
 //! A world file (`scenes/*.toml`) lists ground (`[[plane]]`, `[[ramp]]`,
 //! `[[heightfield]]`), static objects (`[[box]]`, `[[cylinder]]`, `[[billboard]]`,
-//! `[[mesh]]`), moving occluders (`[[occluder]]`), `[lighting]` and `[sky]`; see
+//! `[[mesh]]`, `[[foliage]]`), moving occluders (`[[occluder]]`), `[lighting]` and `[sky]`; see
 //! [`model`] for every field. Units: metres, degrees, seconds; z up, yaw CCW about +z
 //! from +x. Loading rejects unknown fields and bad values with an error naming the
 //! file, the line and the field.
@@ -12,6 +12,7 @@
 
 pub mod bounds;
 pub mod exact;
+pub mod foliage;
 pub mod mesh;
 pub mod model;
 pub mod texture;
@@ -20,6 +21,7 @@ mod validate;
 
 use std::path::{Path, PathBuf};
 
+pub use foliage::Foliage;
 pub use model::*;
 pub use texture::TextureName;
 use thiserror::Error;
@@ -135,8 +137,13 @@ impl Scene {
         }
     }
 
-    /// Total number of static objects (boxes, cylinders, billboards, meshes).
+    /// Total number of static objects (boxes, cylinders, billboards, meshes, foliage
+    /// clumps).
     pub fn object_count(&self) -> usize {
-        self.boxes.len() + self.cylinders.len() + self.billboards.len() + self.meshes.len()
+        self.boxes.len()
+            + self.cylinders.len()
+            + self.billboards.len()
+            + self.meshes.len()
+            + self.foliage.len()
     }
 }

@@ -52,6 +52,9 @@ pub struct Scene {
     /// Triangle meshes from Wavefront OBJ files (`[[mesh]]`).
     #[serde(default, rename = "mesh")]
     pub meshes: Vec<MeshObject>,
+    /// Clumps of leaf cards at many depths (`[[foliage]]`): crowns, bushes, hedges.
+    #[serde(default, rename = "foliage")]
+    pub foliage: Vec<crate::Foliage>,
     /// Moving occluders: pedestrians, vans (`[[occluder]]`).
     #[serde(default, rename = "occluder")]
     pub occluders: Vec<Occluder>,

@@ -263,6 +263,41 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         }
         c.material(scene, &p.key("material"), &m.material)?;
     }
+    for (i, f) in scene.foliage.iter().enumerate() {
+        let p = root.key("foliage").index(i);
+        c.finite(&p.key("center_m"), &f.center_m)?;
+        c.finite(&p.key("yaw_deg"), &[f.yaw_deg])?;
+        c.positive(&p.key("radii_m"), &f.radii_m)?;
+        c.positive(&p.key("leaf_m"), &[f.leaf_m])?;
+        let widest = f.radii_m.iter().copied().fold(0.0, f64::max);
+        if f.leaf_m > widest {
+            return Err(c.invalid(
+                &p.key("leaf_m"),
+                format!("a leaf longer than the clump's largest radius ({widest} m)"),
+            ));
+        }
+        if !(1..=crate::foliage::MAX_LEAVES).contains(&f.leaves) {
+            return Err(c.invalid(
+                &p.key("leaves"),
+                format!(
+                    "must be in 1..={} (cards in one clump), got {}",
+                    crate::foliage::MAX_LEAVES,
+                    f.leaves
+                ),
+            ));
+        }
+        if !(f.depth > 0.0 && f.depth <= 1.0) {
+            return Err(c.invalid(
+                &p.key("depth"),
+                format!(
+                    "the shell's depth is a fraction of the radii in (0, 1], got {}",
+                    f.depth
+                ),
+            ));
+        }
+        c.in_range(&p.key("shade_spread"), f.shade_spread, 0.0, 0.99)?;
+        c.material(scene, &p.key("material"), &f.material)?;
+    }
     for (i, o) in scene.occluders.iter().enumerate() {
         let p = root.key("occluder").index(i);
         c.positive(&p.key("size_m"), &o.size_m)?;

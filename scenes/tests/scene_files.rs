@@ -322,6 +322,35 @@ fn trees_world_is_mostly_foliage() {
 }
 
 #[test]
+fn woods_world_is_the_trees_path_with_leaves_at_depth_beside_it() {
+    // The same path, trunks and ground as trees.toml; every bush, every foliage wall and
+    // every crown within 8 m of the path is a clump of leaf cards (all of them within
+    // 12 m of it, the wall of trees at its end included), the farther crowns stay
+    // textured solids.
+    let (trees, woods) = (world("trees.toml"), world("woods.toml"));
+    assert_eq!(woods.planes, trees.planes);
+    let solid = |s: &Scene| {
+        s.cylinders
+            .iter()
+            .filter(|c| c.material.texture != Some(TextureName::Foliage))
+            .count()
+    };
+    assert_eq!(solid(&woods), solid(&trees), "trunks");
+    let near = |f: &qualnav_scenes::Foliage| {
+        let [x, y, _] = f.center_m;
+        (0..=500).any(|t| {
+            let px = -5.0 + t as f64 / 10.0;
+            let py = 1.5 * (std::f64::consts::TAU * px / 30.0).sin();
+            (x - px).hypot(y - py) < 12.0
+        })
+    };
+    assert!(woods.foliage.len() > 100, "{} clumps", woods.foliage.len());
+    assert!(woods.foliage.iter().all(near));
+    let leaves: u32 = woods.foliage.iter().map(|f| f.leaves).sum();
+    assert!(leaves > 20_000, "{leaves} leaf cards");
+}
+
+#[test]
 fn an_array_with_an_extra_element_is_rejected() {
     let text = GOOD.replace("size_m = [1, 2, 1.5]", "size_m = [14, 0.2, 3, 99]");
     let e = err(&text);
@@ -367,4 +396,91 @@ fn non_finite_numbers_are_rejected_wherever_they_are() {
     let e = err(&text);
     assert_eq!(e.line(), Some(line_with(&text, "yaw_deg = nan")), "{e}");
     assert!(e.to_string().contains("finite"), "{e}");
+}
+
+const FOLIAGE: &str = r#"
+[[plane]]
+center_m = [0, 0]
+size_m = [20, 20]
+material = { texture = "grass" }
+
+[[foliage]]
+center_m = [5, 0, 3]
+radii_m = [2, 2, 2.5]
+leaf_m = 0.3
+leaves = 800
+material = { texture = "foliage", seed = 3 }
+
+[[foliage]]
+center_m = [-5, 0, 1]
+radii_m = [3, 1, 1]
+leaf_m = 0.2
+leaves = 600
+depth = 0.3
+shade_spread = 0.2
+seed = 9
+material = { texture = "foliage" }
+"#;
+
+#[test]
+fn foliage_clumps_load_with_their_defaults() {
+    let s = Scene::from_toml_str(FOLIAGE).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.foliage.len(), 2);
+    assert_eq!(s.object_count(), 2);
+    let (a, b) = (&s.foliage[0], &s.foliage[1]);
+    assert_eq!((a.depth, a.shade_spread, a.seed), (0.4, 0.3, 0));
+    assert_eq!((b.depth, b.shade_spread, b.seed), (0.3, 0.2, 9));
+    assert_eq!(a.leaves().len(), 800);
+}
+
+#[test]
+fn bad_foliage_is_rejected_naming_the_field_and_its_line() {
+    for (from, to, field, says) in [
+        ("leaves = 800", "leaves = 0", "foliage[0].leaves", "1..="),
+        (
+            "leaves = 800",
+            "leaves = 5000000",
+            "foliage[0].leaves",
+            "1..=",
+        ),
+        (
+            "leaf_m = 0.3",
+            "leaf_m = 2.6",
+            "foliage[0].leaf_m",
+            "largest radius",
+        ),
+        (
+            "leaf_m = 0.3",
+            "leaf_m = 0",
+            "foliage[0].leaf_m",
+            "greater than 0",
+        ),
+        (
+            "radii_m = [2, 2, 2.5]",
+            "radii_m = [2, -2, 2.5]",
+            "foliage[0].radii_m",
+            "greater than 0",
+        ),
+        ("depth = 0.3", "depth = 0", "foliage[1].depth", "(0, 1]"),
+        ("depth = 0.3", "depth = 1.5", "foliage[1].depth", "(0, 1]"),
+        (
+            "shade_spread = 0.2",
+            "shade_spread = 1",
+            "foliage[1].shade_spread",
+            "0..=0.99",
+        ),
+    ] {
+        let text = FOLIAGE.replace(from, to);
+        let e = err(&text);
+        assert!(matches!(e, SceneError::Invalid { .. }), "{to}: {e}");
+        assert_eq!(e.field(), Some(field), "{to}: {e}");
+        assert_eq!(e.line(), Some(line_with(&text, to)), "{to}: {e}");
+        assert!(e.to_string().contains(says), "{to}: {e}");
+    }
+    // A missing field and a negative count are the parser's to catch.
+    let e = err(&FOLIAGE.replace("leaves = 600\n", ""));
+    assert!(e.to_string().contains("leaves"), "{e}");
+    let e = err(&FOLIAGE.replace("leaves = 800", "leaves = -3"));
+    assert!(matches!(e, SceneError::Parse { .. }), "{e}");
+    assert_eq!(e.field(), Some("foliage[0].leaves"), "{e}");
 }

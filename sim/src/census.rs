@@ -202,14 +202,17 @@ impl Census {
     }
 }
 
-/// The ray parameter t > 0 where `origin + t·dir` crosses triangle `t` (either side),
-/// Möller–Trumbore.
+/// The ray parameter t > 0 where `origin + t·dir` crosses triangle `t` from its front
+/// (the side it is wound counter-clockwise from), Möller–Trumbore. The renderer culls
+/// back faces, so a triangle seen from behind shows nothing there: two-sided sheets are
+/// two triangles, and one-sided leaf cards let the ray pass on, as the image does.
 fn ray_triangle(origin: [f64; 3], dir: [f64; 3], tri: &Triangle) -> Option<f64> {
     let e1 = sub(tri[1], tri[0]);
     let e2 = sub(tri[2], tri[0]);
     let p = cross(dir, e2);
+    // det = -dir · (e1 × e2): positive when the ray meets the front.
     let det = dot(e1, p);
-    if det.abs() < 1e-12 {
+    if det < 1e-12 {
         return None;
     }
     let inv = 1.0 / det;
@@ -260,18 +263,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_ray_hits_a_triangle_from_either_side_and_misses_beside_it() {
+    fn a_ray_hits_a_triangle_from_its_front_only_and_misses_beside_it() {
+        // Wound counter-clockwise seen from +x: its front faces +x.
         let tri = [[0.0, -1.0, -1.0], [0.0, 1.0, -1.0], [0.0, 0.0, 1.0]];
-        assert_eq!(
-            ray_triangle([-2.0, 0.0, 0.0], [1.0, 0.0, 0.0], &tri),
-            Some(2.0)
-        );
         assert_eq!(
             ray_triangle([3.0, 0.0, 0.0], [-1.0, 0.0, 0.0], &tri),
             Some(3.0)
         );
-        assert_eq!(ray_triangle([-2.0, 0.0, 1.5], [1.0, 0.0, 0.0], &tri), None);
-        assert_eq!(ray_triangle([2.0, 0.0, 0.0], [1.0, 0.0, 0.0], &tri), None);
+        assert_eq!(ray_triangle([-2.0, 0.0, 0.0], [1.0, 0.0, 0.0], &tri), None);
+        // Beside it, and behind the ray's origin.
+        assert_eq!(ray_triangle([3.0, 0.0, 1.5], [-1.0, 0.0, 0.0], &tri), None);
+        assert_eq!(ray_triangle([-2.0, 0.0, 0.0], [-1.0, 0.0, 0.0], &tri), None);
     }
 
     #[test]

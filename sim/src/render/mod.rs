@@ -22,6 +22,7 @@ mod cull;
 pub mod geometry;
 mod gpu;
 pub(crate) mod math;
+mod painter;
 mod pipelines;
 mod resources;
 mod sensor;
