@@ -257,12 +257,14 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         })?;
     }
     for f in &scene.foliage {
+        // Its cards are placed in world coordinates already: no pose to move them by.
         b.add(&f.material, None, Surface::Vegetation, |p, _| {
             for leaf in f.leaves() {
                 p.leaf(&leaf);
             }
             Ok(())
         })?;
+        b.objects += 1;
     }
 
     // Flat ground last: it receives shadows but casts none onto anything above it, so
