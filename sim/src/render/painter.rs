@@ -82,8 +82,7 @@ impl Painter<'_> {
     /// A leaf card (a lozenge) in world coordinates, one-sided: it faces the way its
     /// normal `along × across` points (out of its clump), brightness `shade`.
     pub fn leaf(&mut self, leaf: &qualnav_scenes::foliage::Leaf) {
-        let base = self.tint;
-        self.tint = base.map(|c| c * leaf.shade);
+        let start = self.out.len();
         let c = leaf.center_m;
         let (a, b) = (leaf.along_m, leaf.across_m);
         let (la, lb) = (2.0 * norm(a), 2.0 * norm(b));
@@ -103,7 +102,9 @@ impl Painter<'_> {
         ];
         self.triangle([p[0], p[1], p[2]], [uv[0], uv[1], uv[2]]);
         self.triangle([p[0], p[2], p[3]], [uv[0], uv[2], uv[3]]);
-        self.tint = base;
+        for v in &mut self.out[start..] {
+            v.tint = v.tint.map(|t| t * leaf.shade);
+        }
     }
 
     /// A closed box with its bottom-face centre at the origin, in local axes.
