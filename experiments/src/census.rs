@@ -5,8 +5,11 @@
 //! route stored on asphalt grain, a wood of look-alike leaves), and it tells a stored
 //! feature found at its taught place from one matched onto something else: a feature
 //! found more than [`OFF_TARGET_PX`] from where its taught 3D point now projects is
-//! counted *off target*.
+//! counted *off target*. A feature taught on the sky (a leaf's or a roof's edge against
+//! it) has no 3D point, so where it is found cannot be checked: those are counted apart,
+//! not as off target.
 
+use qualnav::klt::Point;
 use qualnav::replay::Decision;
 use qualnav::route::Route;
 use qualnav::teach::TeachStep;
@@ -91,6 +94,28 @@ pub struct FeatureCensus {
     /// Of `replay_found`, those found off target (see the module docs), by the surface
     /// where they were found.
     pub replay_off_target: SurfaceCounts,
+    /// Of `replay_found`, those taught on the sky: no 3D point to check them against.
+    pub replay_unchecked: SurfaceCounts,
+}
+
+impl FeatureCensus {
+    /// Found features whose place could be checked (taught on a surface, not the sky).
+    pub fn replay_checked(&self) -> usize {
+        self.replay_found.total() - self.replay_unchecked.total()
+    }
+
+    /// "12 of 3456 (0 %)": the off-target count among the checked features.
+    pub fn off_target_text(&self) -> String {
+        let checked = self.replay_checked();
+        if checked == 0 {
+            return "—".into();
+        }
+        let off = self.replay_off_target.total();
+        format!(
+            "{off} of {checked} ({:.0} %)",
+            100.0 * off as f64 / checked as f64
+        )
+    }
 }
 
 /// Collects the census while a trial runs.
@@ -161,17 +186,42 @@ impl CensusTally {
                 .and_then(|s| s.get(f.index))
                 .copied()
                 .flatten();
-            let on_target = taught
-                .and_then(|p| self.census.project(pose, p))
-                .is_some_and(|q| q.distance(f.current) <= OFF_TARGET_PX);
-            if !on_target {
-                self.census_counts.replay_off_target.add(hit.surface);
+            match found_place(&self.census, pose, taught, f.current) {
+                FoundPlace::OnTarget => {}
+                FoundPlace::OffTarget => self.census_counts.replay_off_target.add(hit.surface),
+                FoundPlace::Unchecked => self.census_counts.replay_unchecked.add(hit.surface),
             }
         }
     }
 
     pub fn finish(self) -> FeatureCensus {
         self.census_counts
+    }
+}
+
+/// Where a stored feature was found, against where its taught point now projects.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum FoundPlace {
+    /// Within [`OFF_TARGET_PX`] of the taught point's projection.
+    OnTarget,
+    /// Farther, or the taught point is out of view: matched onto something else.
+    OffTarget,
+    /// Taught on the sky: no 3D point to check against.
+    Unchecked,
+}
+
+fn found_place(
+    census: &Census,
+    pose: &RigidPose,
+    taught_m: Option<[f64; 3]>,
+    found: Point,
+) -> FoundPlace {
+    let Some(taught_m) = taught_m else {
+        return FoundPlace::Unchecked;
+    };
+    match census.project(pose, taught_m) {
+        Some(q) if q.distance(found) <= OFF_TARGET_PX => FoundPlace::OnTarget,
+        _ => FoundPlace::OffTarget,
     }
 }
 
@@ -185,6 +235,10 @@ pub fn census_md(c: &FeatureCensus) -> String {
         ("stored in the route", &c.teach_stored),
         ("found at replay segment starts", &c.replay_found),
         ("… of them off target", &c.replay_off_target),
+        (
+            "… of them taught on the sky (not checked)",
+            &c.replay_unchecked,
+        ),
     ];
     for (label, counts) in rows {
         let total = counts.total();
@@ -205,4 +259,69 @@ pub fn census_md(c: &FeatureCensus) -> String {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use qualnav_scenes::Scene;
+    use qualnav_sim::camera::CameraModel;
+
+    /// A wall 10 m ahead of the robot, sky above it.
+    const WORLD: &str = r#"
+name = "wall ahead"
+[[box]]
+pose = { position_m = [10.5, 0, 0] }
+size_m = [1, 6, 2.5]
+material = { texture = "bricks" }
+"#;
+
+    #[test]
+    fn a_found_feature_is_checked_against_its_taught_point_unless_taught_on_the_sky() {
+        let scene = Scene::from_toml_str(WORLD).expect("the test world parses");
+        let camera = CameraModel::webcam();
+        let census = Census::new(&scene, &camera).expect("census");
+        let robot = RigidPose {
+            translation_m: [0.0, 0.0, 0.0],
+            rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        };
+        let (w, h) = (camera.width as f32, camera.height as f32);
+        let on_wall = Point::new(w / 2.0, h / 2.0);
+        let hit = census.look(&robot, 0.0, on_wall);
+        assert_eq!(hit.surface, Surface::Structure);
+        let taught = hit.point_m;
+        assert!(taught.is_some(), "the wall gives a 3D point");
+        let place = |found: Point| found_place(&census, &robot, taught, found);
+        assert_eq!(place(on_wall), FoundPlace::OnTarget);
+        let near = Point::new(on_wall.x + OFF_TARGET_PX - 0.5, on_wall.y);
+        assert_eq!(place(near), FoundPlace::OnTarget);
+        let beside = Point::new(on_wall.x + OFF_TARGET_PX + 1.0, on_wall.y);
+        assert_eq!(place(beside), FoundPlace::OffTarget);
+        // A point behind the camera projects nowhere: whatever was found is not it.
+        let behind = Some([-5.0, 0.0, 1.0]);
+        assert_eq!(
+            found_place(&census, &robot, behind, on_wall),
+            FoundPlace::OffTarget
+        );
+        // Taught on the sky (above the wall): nothing to check, wherever it is found.
+        let sky = census.look(&robot, 0.0, Point::new(w / 2.0, 2.0));
+        assert_eq!(sky.surface, Surface::Sky);
+        assert_eq!(
+            found_place(&census, &robot, sky.point_m, on_wall),
+            FoundPlace::Unchecked
+        );
+    }
+
+    #[test]
+    fn off_target_share_counts_only_the_checked_features() {
+        let mut c = FeatureCensus::default();
+        c.replay_found.structure = 8;
+        c.replay_found.sky = 2;
+        c.replay_unchecked.sky = 2;
+        c.replay_off_target.structure = 2;
+        assert_eq!(c.replay_checked(), 8);
+        assert_eq!(c.off_target_text(), "2 of 8 (25 %)");
+        c.replay_unchecked.structure = 8;
+        assert_eq!(c.off_target_text(), "—");
+    }
 }

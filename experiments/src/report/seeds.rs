@@ -23,7 +23,7 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
         "\n## Across seeds\n\nThe same trial with different sensor-noise seeds (`qualnav batch --seeds N`; \
          the seed is the only thing that changes). Errors m: median / 90th percentile (nearest rank) over the \
          finished runs. Census over all seeds: where the stored features lay, and the share of those found at \
-         replay segment starts that were off target. Per seed: outcome, segments reached, max / final error m.\n\n\
+         replay segment starts (taught on a surface, not the sky) that were off target. Per seed: outcome, segments reached, max / final error m.\n\n\
          | trial | paper: outcome | finished | max error | final error | stored on | off target | per seed |\n\
          |---|---|---|---|---|---|---|---|\n",
     );
@@ -42,16 +42,16 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
         let max_error = spread(finished.iter().map(|r| r.metrics.max_error_m).collect());
         let final_error = spread(finished.iter().map(|r| r.metrics.final_error_m).collect());
         let mut stored = crate::census::SurfaceCounts::default();
-        let (mut found, mut off) = (0, 0);
+        let (mut checked, mut off) = (0, 0);
         for r in &ran {
             stored.merge(&r.census.teach_stored);
-            found += r.census.replay_found.total();
+            checked += r.census.replay_checked();
             off += r.census.replay_off_target.total();
         }
-        let off_target = if found == 0 {
+        let off_target = if checked == 0 {
             "—".to_string()
         } else {
-            format!("{:.0} % of {found}", 100.0 * off as f64 / found as f64)
+            format!("{:.0} % of {checked}", 100.0 * off as f64 / checked as f64)
         };
         let per_seed: Vec<String> = g
             .runs

@@ -103,27 +103,19 @@ pub fn summary_md(
         s.push_str(
             "\n## Feature census\n\nWhat the features lay on (ray casts into the scene; per trial in its \
              summary.md): the features stored while teaching and those found again at the replay's segment \
-             starts; *off target* = found more than 3 px from where their taught point projects.\n\n\
+             starts; *off target* = found more than 3 px from where their taught point projects, of those taught \
+             on a surface (a feature taught on the sky has no point to check).\n\n\
              | trial | stored | found at segment starts | off target |\n|---|---|---|---|\n",
         );
         for r in ran {
             let c = &r.census;
-            let found = c.replay_found.total();
             let _ = writeln!(
                 s,
                 "| {} | {} | {} | {} |",
                 r.name,
                 c.teach_stored.shares(),
                 c.replay_found.shares(),
-                if found == 0 {
-                    "—".to_string()
-                } else {
-                    format!(
-                        "{} of {found} ({:.0} %)",
-                        c.replay_off_target.total(),
-                        100.0 * c.replay_off_target.total() as f64 / found as f64
-                    )
-                }
+                c.off_target_text()
             );
         }
     }

@@ -254,10 +254,11 @@ pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
         "## Feature census\n\nWhat the features lay on (ray casts from the camera through each \
          feature into the simulated scene). Off target: stored features found at a replay segment \
          start more than {:.0} px from where their taught 3D point projects — matched onto \
-         something else. Off target: {} of {} found.\n\n{}",
+         something else. Features taught on the sky have no 3D point and are not checked. Off \
+         target: {} of the {} found that were checked.\n\n{}",
         crate::census::OFF_TARGET_PX,
         c.replay_off_target.total(),
-        c.replay_found.total(),
+        c.replay_checked(),
         crate::census::census_md(c)
     );
     s.push_str("## Files\n\n`metrics.json`, `trajectory.csv`, `decisions.csv` (per replay frame: segment, state, command, N_L, N_R, tracked, stored, MSE, milestone frame).\n");
