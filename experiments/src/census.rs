@@ -13,7 +13,7 @@ use qualnav::klt::Point;
 use qualnav::replay::Decision;
 use qualnav::route::Route;
 use qualnav::teach::TeachStep;
-use qualnav_sim::census::{Census, Surface};
+use qualnav_sim::census::{Anchor, Census, Surface};
 use qualnav_sim::physics::RigidPose;
 use serde::Serialize;
 
@@ -124,8 +124,9 @@ pub struct CensusTally {
     census_counts: FeatureCensus,
     /// The robot's pose at every teach frame.
     teach_poses: Vec<RigidPose>,
-    /// Per segment, per stored feature: its taught 3D point (None: sky).
-    stored_points: Vec<Vec<Option<[f64; 3]>>>,
+    /// Per segment, per stored feature: its taught 3D point, followed as its surface
+    /// moves (a leaf in the wind); None: sky.
+    stored_points: Vec<Vec<Option<Anchor>>>,
 }
 
 impl CensusTally {
@@ -165,7 +166,7 @@ impl CensusTally {
                             pose.map(|pose| self.census.look(&pose, seg.first_time_s, f.first));
                         let surface = hit.map_or(Surface::Sky, |h| h.surface);
                         self.census_counts.teach_stored.add(surface);
-                        hit.and_then(|h| h.point_m)
+                        hit.and_then(|h| h.anchor(seg.first_time_s))
                     })
                     .collect()
             })
@@ -185,7 +186,8 @@ impl CensusTally {
                 .get(decision.segment)
                 .and_then(|s| s.get(f.index))
                 .copied()
-                .flatten();
+                .flatten()
+                .map(|a| a.at(time_s));
             match found_place(&self.census, pose, taught, f.current) {
                 FoundPlace::OnTarget => {}
                 FoundPlace::OffTarget => self.census_counts.replay_off_target.add(hit.surface),
@@ -199,7 +201,8 @@ impl CensusTally {
     }
 }
 
-/// Where a stored feature was found, against where its taught point now projects.
+/// Where a stored feature was found, against where its taught point (where it now
+/// stands, `taught_m`) projects.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum FoundPlace {
     /// Within [`OFF_TARGET_PX`] of the taught point's projection.

@@ -74,6 +74,35 @@ pub struct Leaf {
     pub across_m: [f64; 3],
     /// Brightness factor of this card (multiplies the material's tint).
     pub shade: f32,
+    /// How the card flutters in a wind (`[wind]`).
+    pub flutter: Flutter,
+}
+
+/// A card's own flutter: in a wind of sway `A` and period `T` it is displaced by
+/// `A · direction · sin(2π t / (T · period_factor) + phase)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Flutter {
+    /// Unit vector.
+    pub direction: [f64; 3],
+    /// Radians, 0..2π.
+    pub phase: f64,
+    /// 0.75..1.25: leaves do not flutter in step.
+    pub period_factor: f64,
+}
+
+impl Flutter {
+    /// The card's flutter, from the clump's seed and the card's index alone (a
+    /// generator of its own, so that the scatter of the cards is what it is without wind).
+    fn of_card(seed: u64, index: u32) -> Flutter {
+        let mut rng = SplitMix(seed ^ 0x2545_f491_4f6c_dd1d ^ (u64::from(index) << 20));
+        // Mix the index in before drawing: neighbouring indices give unrelated flutters.
+        rng.next_u64();
+        Flutter {
+            direction: rng.unit_vector(),
+            phase: rng.next_f64() * std::f64::consts::TAU,
+            period_factor: 0.75 + 0.5 * rng.next_f64(),
+        }
+    }
 }
 
 /// How far a card's normal may lean from the clump's outward normal: it is the outward
@@ -91,7 +120,7 @@ impl Foliage {
         let (sin, cos) = self.yaw_deg.to_radians().sin_cos();
         let yaw = |v: [f64; 3]| [cos * v[0] - sin * v[1], sin * v[0] + cos * v[1], v[2]];
         let mut out: Vec<(i64, f64, Leaf)> = (0..self.leaves)
-            .map(|_| {
+            .map(|index| {
                 // Uniform in the shell's volume: r³ uniform between inner³ and 1.
                 let d = rng.unit_vector();
                 let r = (inner.powi(3) + rng.next_f64() * (1.0 - inner.powi(3))).cbrt();
@@ -121,6 +150,7 @@ impl Foliage {
                     along_m: yaw(scale(along_dir, self.leaf_m / 2.0)),
                     across_m: yaw(scale(across_dir, self.leaf_m / 4.0)),
                     shade: shade as f32,
+                    flutter: Flutter::of_card(self.seed, index),
                 };
                 let band = (4.0 * local[2] / rz).floor() as i64;
                 (band, local[1].atan2(local[0]), leaf)
@@ -231,6 +261,36 @@ mod tests {
         }
         // The tilt is below 1, so every card faces out of the ellipsoid.
         assert_eq!(outward, leaves.len());
+    }
+
+    #[test]
+    fn each_card_flutters_its_own_way() {
+        let leaves = clump(3).leaves();
+        let (mut phases, mut factors) = (Vec::new(), Vec::new());
+        let mut mean_direction = [0.0; 3];
+        for l in &leaves {
+            let fl = l.flutter;
+            assert!((dot(fl.direction, fl.direction).sqrt() - 1.0).abs() < 1e-9);
+            assert!((0.0..std::f64::consts::TAU).contains(&fl.phase));
+            assert!((0.75..=1.25).contains(&fl.period_factor));
+            phases.push(fl.phase);
+            factors.push(fl.period_factor);
+            mean_direction = add(mean_direction, scale(fl.direction, 1.0 / 2000.0));
+        }
+        // Spread over their ranges, not in step: uniform phases have a standard
+        // deviation of 2π/√12 ≈ 1.81, uniform factors 0.5/√12 ≈ 0.144.
+        let sd = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+        };
+        assert!((sd(&phases) - 1.81).abs() < 0.1, "phase sd {}", sd(&phases));
+        assert!(
+            (sd(&factors) - 0.144).abs() < 0.01,
+            "factor sd {}",
+            sd(&factors)
+        );
+        // Directions all round: their mean is near zero (1/√2000 ≈ 0.02 per axis).
+        assert!(dot(mean_direction, mean_direction).sqrt() < 0.08);
     }
 
     #[test]

@@ -58,6 +58,9 @@ pub struct Scene {
     /// Moving occluders: pedestrians, vans (`[[occluder]]`).
     #[serde(default, rename = "occluder")]
     pub occluders: Vec<Occluder>,
+    /// Wind in the leaves (`[wind]`): every `[[foliage]]` card flutters about its place.
+    #[serde(default)]
+    pub wind: Option<Wind>,
     /// Directory that relative file names (images, meshes) resolve against; set by
     /// [`Scene::load`](crate::Scene::load), the current directory for strings.
     #[serde(skip)]
@@ -389,6 +392,25 @@ fn cloud_scale() -> f64 {
 }
 fn cloud_dark() -> f64 {
     0.6
+}
+
+/// Wind in the leaves: each card of every `[[foliage]]` clump moves to and fro about its
+/// place, `sway_m · sin(2π t / T + φ)` along its own direction, with its own phase φ
+/// and its own period T within ±25 % of `period_s` (leaves do not flutter in step).
+/// The cards move, their shadows in the sun's map with them; the census casts against
+/// the moved cards. Other objects stand still.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Wind {
+    /// Largest displacement of a card from its place, metres (0 ≤ sway_m ≤ 1).
+    pub sway_m: f64,
+    /// Mean period of a card's flutter, seconds.
+    #[serde(default = "default_wind_period")]
+    pub period_s: f64,
+}
+
+fn default_wind_period() -> f64 {
+    1.0
 }
 
 /// Lighting: base values, an optional schedule over time, optional clouds.

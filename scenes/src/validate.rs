@@ -194,6 +194,13 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         c.finite(&p.key("velocity_mps"), &clouds.velocity_mps)?;
     }
 
+    if let Some(wind) = &scene.wind {
+        let p = root.key("wind");
+        c.in_range(&p.key("sway_m"), wind.sway_m, 0.0, 1.0)?;
+        // Shorter than a tenth of a second would alias at any camera's frame rate.
+        c.in_range(&p.key("period_s"), wind.period_s, 0.1, 600.0)?;
+    }
+
     for (i, plane) in scene.planes.iter().enumerate() {
         let p = root.key("plane").index(i);
         c.finite(&p.key("center_m"), &plane.center_m)?;

@@ -65,6 +65,15 @@ fn err(text: &str) -> SceneError {
     }
 }
 
+/// `text` is rejected as invalid at `field`, on the line holding `to`, saying `says`.
+fn assert_invalid(text: &str, to: &str, field: &str, says: &str) {
+    let e = err(text);
+    assert!(matches!(e, SceneError::Invalid { .. }), "{to}: {e}");
+    assert_eq!(e.field(), Some(field), "{to}: {e}");
+    assert_eq!(e.line(), Some(line_with(text, to)), "{to}: {e}");
+    assert!(e.to_string().contains(says), "{to}: {e}");
+}
+
 fn line_with(text: &str, needle: &str) -> usize {
     text.lines().position(|l| l.contains(needle)).unwrap() + 1
 }
@@ -470,12 +479,7 @@ fn bad_foliage_is_rejected_naming_the_field_and_its_line() {
             "0..=0.99",
         ),
     ] {
-        let text = FOLIAGE.replace(from, to);
-        let e = err(&text);
-        assert!(matches!(e, SceneError::Invalid { .. }), "{to}: {e}");
-        assert_eq!(e.field(), Some(field), "{to}: {e}");
-        assert_eq!(e.line(), Some(line_with(&text, to)), "{to}: {e}");
-        assert!(e.to_string().contains(says), "{to}: {e}");
+        assert_invalid(&FOLIAGE.replace(from, to), to, field, says);
     }
     // A missing field and a negative count are the parser's to catch.
     let e = err(&FOLIAGE.replace("leaves = 600\n", ""));
@@ -483,4 +487,44 @@ fn bad_foliage_is_rejected_naming_the_field_and_its_line() {
     let e = err(&FOLIAGE.replace("leaves = 800", "leaves = -3"));
     assert!(matches!(e, SceneError::Parse { .. }), "{e}");
     assert_eq!(e.field(), Some("foliage[0].leaves"), "{e}");
+}
+
+#[test]
+fn wind_loads_with_its_default_period_and_only_where_given() {
+    let calm = Scene::from_toml_str(FOLIAGE).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(calm.wind, None);
+    let text = format!("{FOLIAGE}\n[wind]\nsway_m = 0.05\n");
+    let s = Scene::from_toml_str(&text).unwrap_or_else(|e| panic!("{e}"));
+    let w = s.wind.expect("a wind");
+    assert_eq!((w.sway_m, w.period_s), (0.05, 1.0));
+    // The wind moves the cards, not where they are.
+    assert_eq!(
+        s.foliage[0]
+            .leaves()
+            .iter()
+            .map(|l| l.center_m)
+            .collect::<Vec<_>>(),
+        calm.foliage[0]
+            .leaves()
+            .iter()
+            .map(|l| l.center_m)
+            .collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn bad_wind_is_rejected_naming_the_field_and_its_line() {
+    let base = format!("{FOLIAGE}\n[wind]\nsway_m = 0.05\nperiod_s = 2\n");
+    for (from, to, field, says) in [
+        ("sway_m = 0.05", "sway_m = -0.1", "wind.sway_m", "0..=1"),
+        ("sway_m = 0.05", "sway_m = 3", "wind.sway_m", "0..=1"),
+        ("period_s = 2", "period_s = 0", "wind.period_s", "0.1..=600"),
+        ("period_s = 2", "period_s = nan", "wind.period_s", "finite"),
+    ] {
+        assert_invalid(&base.replace(from, to), to, field, says);
+    }
+    let e = err(&base.replace("sway_m = 0.05\n", ""));
+    assert!(e.to_string().contains("sway_m"), "{e}");
+    let e = err(&base.replace("period_s = 2", "gusts = 2"));
+    assert!(e.to_string().contains("gusts"), "{e}");
 }

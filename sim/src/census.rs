@@ -65,16 +65,78 @@ pub struct Hit {
     pub surface: Surface,
     /// The point hit, world coordinates, metres; `None` for the sky.
     pub point_m: Option<[f64; 3]>,
+    /// How the surface hit moves: a leaf fluttering in the wind; `None` if it stands
+    /// still (or moves as an occluder).
+    pub flutter: Option<Flutter>,
+}
+
+impl Hit {
+    /// The point hit as a point of its surface, which a fluttering leaf carries with
+    /// it: hit at `time_s`, it stands at [`Anchor::at`] any time later.
+    pub fn anchor(&self, time_s: f64) -> Option<Anchor> {
+        let point = self.point_m?;
+        let offset = self.flutter.map_or([0.0; 3], |f| f.offset_m(time_s));
+        Some(Anchor {
+            rest_m: [0, 1, 2].map(|k| point[k] - offset[k]),
+            flutter: self.flutter,
+        })
+    }
+}
+
+/// A point on a surface, followed as the surface moves (see [`Hit::anchor`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Anchor {
+    /// Where it stands without wind, world metres.
+    pub rest_m: [f64; 3],
+    pub flutter: Option<Flutter>,
+}
+
+impl Anchor {
+    /// Where the point stands at `time_s`, world metres.
+    pub fn at(&self, time_s: f64) -> [f64; 3] {
+        let offset = self.flutter.map_or([0.0; 3], |f| f.offset_m(time_s));
+        [0, 1, 2].map(|k| self.rest_m[k] + offset[k])
+    }
+}
+
+/// A leaf card's flutter, as the renderer moves it (`geometry::Vertex::flutter`): it
+/// stands `amplitude_m · sin(rate · t + phase)` from its place at time t.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Flutter {
+    pub amplitude_m: [f64; 3],
+    /// Radians per second.
+    pub rate: f64,
+    /// Radians.
+    pub phase: f64,
+}
+
+impl Flutter {
+    fn of(v: &geometry::Vertex) -> Option<Flutter> {
+        (v.flutter_rate != 0.0).then(|| Flutter {
+            amplitude_m: [0, 1, 2].map(|k| f64::from(v.flutter[k])),
+            rate: f64::from(v.flutter_rate),
+            phase: f64::from(v.flutter[3]),
+        })
+    }
+
+    /// The card's displacement from its place at `time_s`, metres.
+    pub fn offset_m(&self, time_s: f64) -> [f64; 3] {
+        let s = (self.rate * time_s + self.phase).sin();
+        self.amplitude_m.map(|a| a * s)
+    }
 }
 
 type Triangle = [[f64; 3]; 3];
 
-/// One static object's triangles and their bounding box.
+/// One static object's triangles and their bounding box (which holds every place a
+/// fluttering leaf can reach).
 struct Object {
     surface: Surface,
     min: [f64; 3],
     max: [f64; 3],
     triangles: Vec<Triangle>,
+    /// Per triangle, its flutter in the wind; empty where nothing of the object moves.
+    flutter: Vec<Option<Flutter>>,
 }
 
 /// Rays are followed this far, metres; beyond it is sky.
@@ -102,19 +164,30 @@ impl Census {
             .spans
             .iter()
             .map(|span| {
-                let triangles = triangles_of(&mesh.statics[span.vertices.clone()]);
+                let vertices = &mesh.statics[span.vertices.clone()];
+                let triangles = triangles_of(vertices);
                 let (mut min, mut max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-                for p in triangles.iter().flatten() {
+                for v in vertices {
+                    let (p, reach) = (v.position.map(f64::from), v.flutter_reach());
                     for k in 0..3 {
-                        min[k] = min[k].min(p[k]);
-                        max[k] = max[k].max(p[k]);
+                        min[k] = min[k].min(p[k] - reach[k]);
+                        max[k] = max[k].max(p[k] + reach[k]);
                     }
+                }
+                // A leaf card moves as a whole: its first vertex's flutter is its own.
+                let mut flutter: Vec<_> = vertices
+                    .chunks_exact(3)
+                    .map(|t| Flutter::of(&t[0]))
+                    .collect();
+                if flutter.iter().all(Option::is_none) {
+                    flutter.clear();
                 }
                 Object {
                     surface: span.surface,
                     min,
                     max,
                     triangles,
+                    flutter,
                 }
             })
             .collect();
@@ -167,15 +240,27 @@ impl Census {
     /// The first surface along the ray `origin + t·dir`, t > 0.
     fn cast(&self, origin: [f64; 3], dir: [f64; 3], time_s: f64) -> Hit {
         let mut best = (MAX_RANGE_M, Surface::Sky);
+        let mut best_flutter = None;
         for object in &self.objects {
             if !ray_meets_box(origin, dir, object.min, object.max, best.0) {
                 continue;
             }
-            for t in &object.triangles {
-                if let Some(at) = ray_triangle(origin, dir, t)
+            for (i, t) in object.triangles.iter().enumerate() {
+                // A fluttering card, shifted by d, meets the ray where the card at rest
+                // meets the ray shifted by -d.
+                let flutter = object.flutter.get(i).copied().flatten();
+                let o = match flutter {
+                    Some(f) => {
+                        let d = f.offset_m(time_s);
+                        [0, 1, 2].map(|k| origin[k] - d[k])
+                    }
+                    None => origin,
+                };
+                if let Some(at) = ray_triangle(o, dir, t)
                     && at < best.0
                 {
                     best = (at, object.surface);
+                    best_flutter = flutter;
                 }
             }
         }
@@ -191,6 +276,7 @@ impl Census {
                     && at < best.0
                 {
                     best = (at, Surface::Occluder);
+                    best_flutter = None;
                 }
             }
         }
@@ -198,6 +284,7 @@ impl Census {
         Hit {
             surface,
             point_m: (surface != Surface::Sky).then(|| [0, 1, 2].map(|k| origin[k] + t * dir[k])),
+            flutter: best_flutter,
         }
     }
 }

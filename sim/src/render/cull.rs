@@ -41,9 +41,11 @@ pub fn chunks(vertices: &[Vertex], range: Range<usize>) -> Vec<Chunk> {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
         for v in &vertices[start..end] {
+            // A fluttering leaf may stand anywhere within its reach of its place.
+            let reach = v.flutter_reach();
             for k in 0..3 {
-                lo[k] = lo[k].min(v.position[k] as f64);
-                hi[k] = hi[k].max(v.position[k] as f64);
+                lo[k] = lo[k].min(v.position[k] as f64 - reach[k]);
+                hi[k] = hi[k].max(v.position[k] as f64 + reach[k]);
             }
         }
         out.push(Chunk {

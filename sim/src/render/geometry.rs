@@ -21,6 +21,28 @@ pub struct Vertex {
     pub uv: [f32; 2],
     pub tint: [f32; 3],
     pub layer: u32,
+    /// A fluttering leaf's motion (`[wind]`): it stands at `position + xyz · sin(rate ·
+    /// t + w)` at time t; zero for everything that stands still.
+    pub flutter: [f32; 4],
+    /// Radians per second of `flutter`.
+    pub flutter_rate: f32,
+}
+
+impl Vertex {
+    /// Where the vertex stands at `time_s` (a leaf in the wind moves; nothing else does).
+    pub fn position_at(&self, time_s: f64) -> [f64; 3] {
+        let p = self.position.map(f64::from);
+        if self.flutter_rate == 0.0 {
+            return p;
+        }
+        let s = (f64::from(self.flutter_rate) * time_s + f64::from(self.flutter[3])).sin();
+        [0, 1, 2].map(|k| p[k] + f64::from(self.flutter[k]) * s)
+    }
+
+    /// How far the vertex can stray from `position`, metres, per axis.
+    pub fn flutter_reach(&self) -> [f64; 3] {
+        [0, 1, 2].map(|k| f64::from(self.flutter[k].abs()))
+    }
 }
 
 /// Where a material's texels come from.
@@ -260,7 +282,7 @@ pub fn build(scene: &Scene) -> Result<WorldMesh, RenderError> {
         // Its cards are placed in world coordinates already: no pose to move them by.
         b.add(&f.material, None, Surface::Vegetation, |p, _| {
             for leaf in f.leaves() {
-                p.leaf(&leaf);
+                p.leaf(&leaf, scene.wind.as_ref());
             }
             Ok(())
         })?;

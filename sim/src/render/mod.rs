@@ -153,6 +153,8 @@ pub struct Renderer {
     shadow_key: Option<ShadowKey>,
     /// Lowest and highest point of anything that can receive a shadow, metres.
     receiver_z_m: [f64; 2],
+    /// Whether leaves flutter in a wind (then every frame's shadow map is drawn anew).
+    leaves_flutter: bool,
     /// Triangles in the world's static geometry plus occluders.
     pub triangles: usize,
     /// Static objects drawn with a texture.
@@ -263,6 +265,7 @@ impl Renderer {
             previous: None,
             shadow_key: None,
             receiver_z_m: shadow::receiver_heights(&world, &scene.occluders),
+            leaves_flutter: world.statics.iter().any(|v| v.flutter_rate != 0.0),
             triangles,
             textured_objects: world.textured_objects,
             gpu,

@@ -1,7 +1,7 @@
 //! The painter: emits one material's triangles (quads, boxes, cylinders, leaf cards)
 //! into a vertex list, in an object's local frame, and moves them into the world.
 
-use qualnav_scenes::Pose;
+use qualnav_scenes::{Pose, Wind};
 
 use super::geometry::Vertex;
 use super::math::{add, cross, norm, scale, sub, unit_normal};
@@ -31,6 +31,8 @@ impl Painter<'_> {
             uv,
             tint: self.tint,
             layer: self.layer,
+            flutter: [0.0; 4],
+            flutter_rate: 0.0,
         });
     }
 
@@ -80,8 +82,10 @@ impl Painter<'_> {
     }
 
     /// A leaf card (a lozenge) in world coordinates, one-sided: it faces the way its
-    /// normal `along × across` points (out of its clump), brightness `shade`.
-    pub fn leaf(&mut self, leaf: &qualnav_scenes::foliage::Leaf) {
+    /// normal `along × across` points (out of its clump), brightness `shade`; in a
+    /// `wind` the whole card flutters along its own direction (a rigid shift, so it
+    /// keeps its shape and facing).
+    pub fn leaf(&mut self, leaf: &qualnav_scenes::foliage::Leaf, wind: Option<&Wind>) {
         let start = self.out.len();
         let c = leaf.center_m;
         let (a, b) = (leaf.along_m, leaf.across_m);
@@ -102,8 +106,22 @@ impl Painter<'_> {
         ];
         self.triangle([p[0], p[1], p[2]], [uv[0], uv[1], uv[2]]);
         self.triangle([p[0], p[2], p[3]], [uv[0], uv[2], uv[3]]);
+        let (flutter, rate) = match wind {
+            Some(w) if w.sway_m > 0.0 => {
+                let fl = &leaf.flutter;
+                let d = scale(fl.direction, w.sway_m);
+                let rate = std::f64::consts::TAU / (w.period_s * fl.period_factor);
+                (
+                    [d[0] as f32, d[1] as f32, d[2] as f32, fl.phase as f32],
+                    rate as f32,
+                )
+            }
+            _ => ([0.0; 4], 0.0),
+        };
         for v in &mut self.out[start..] {
             v.tint = v.tint.map(|t| t * leaf.shade);
+            v.flutter = flutter;
+            v.flutter_rate = rate;
         }
     }
 

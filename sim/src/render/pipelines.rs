@@ -115,8 +115,9 @@ struct WorldShader<'a> {
 }
 
 impl WorldShader<'_> {
-    const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 5] = wgpu::vertex_attr_array![
-        0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Float32x3, 4 => Uint32
+    const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 7] = wgpu::vertex_attr_array![
+        0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Float32x3, 4 => Uint32,
+        5 => Float32x4, 6 => Float32
     ];
 
     fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {

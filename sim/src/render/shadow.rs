@@ -38,13 +38,14 @@ const SHADOW_TILE: u32 = 64;
 /// drawing the window (a webcam's window is at most 640 × 640).
 const SHADOW_TARGET_STEP: u32 = 128;
 
-/// What a drawn shadow map depends on: the sun's matrix, the window drawn, and every
-/// occluder's pose.
+/// What a drawn shadow map depends on: the sun's matrix, the window drawn, every
+/// occluder's pose, and the time where leaves flutter in a wind (they cast as they move).
 #[derive(Clone, Debug, PartialEq)]
 pub(super) struct ShadowKey {
     pub light_view_proj: [[f32; 4]; 4],
     pub window: [u32; 4],
     pub occluders: Vec<[[f32; 4]; 4]>,
+    pub flutter_time_s: Option<f32>,
 }
 
 /// A depth texture that holds the sun's map for windows of up to its size, and the
@@ -73,10 +74,11 @@ pub(super) fn receiver_heights(world: &geometry::WorldMesh, occluders: &[Occlude
         z[0] = z[0].min(v);
         z[1] = z[1].max(v);
     };
-    world
-        .statics
-        .iter()
-        .for_each(|v| take(v.position[2] as f64));
+    world.statics.iter().for_each(|v| {
+        let (z, reach) = (v.position[2] as f64, v.flutter_reach()[2]);
+        take(z - reach);
+        take(z + reach);
+    });
     for (mesh, occ) in world.occluders.iter().zip(occluders) {
         mesh.iter()
             .for_each(|v| take(occ.z_m + v.position[2] as f64));
@@ -110,6 +112,7 @@ impl Renderer {
             light_view_proj: to_gpu(&light_view_proj),
             window: self.shadow_window(&light_view_proj, world_from_camera),
             occluders: Vec::with_capacity(self.occluders.len()),
+            flutter_time_s: None,
         };
         // The window's texels go to the top-left corner of a target of the next size up,
         // whose clip space both the sun's pass and the lookup use: the same texel grid,

@@ -56,7 +56,8 @@ impl Renderer {
     }
 
     /// Writes every sub-frame's globals and occluder models, adding the occluders'
-    /// poses at the current time (the last sub-frame) to `shadow_key`.
+    /// poses at the current time (the last sub-frame) to `shadow_key`, and that time
+    /// where leaves flutter.
     pub(super) fn write_world_uniforms(
         &self,
         light: &LightKey,
@@ -71,6 +72,9 @@ impl Renderer {
         let u = &self.uniforms;
         for (s, (t, pose)) in poses.iter().enumerate() {
             let globals = self.globals(light, *t, pose, shadow_clip, weight);
+            if s == k - 1 && self.leaves_flutter {
+                shadow_key.flutter_time_s = Some(*t as f32);
+            }
             self.gpu.queue.write_buffer(
                 &u.globals_buffer,
                 s as u64 * u.globals_stride,
@@ -262,7 +266,7 @@ impl Renderer {
             light: [
                 light.ambient_intensity as f32,
                 light.sky_intensity as f32,
-                0.0,
+                time_s as f32,
                 weight,
             ],
             cloud,

@@ -6,7 +6,8 @@ struct Globals {
     light_view_proj: mat4x4<f32>,
     // xyz: unit vector towards the sun; w: sun intensity.
     sun: vec4<f32>,
-    // x: ambient intensity, y: sky intensity, z: unused, w: sub-frame weight.
+    // x: ambient intensity, y: sky intensity, z: simulated time (s, for leaves in the
+    // wind), w: sub-frame weight.
     light: vec4<f32>,
     // y: cloud tiles per metre, z: darkness, w: 1 if clouds.
     cloud: vec4<f32>,
@@ -40,7 +41,16 @@ struct VsIn {
     @location(2) uv: vec2<f32>,
     @location(3) tint: vec3<f32>,
     @location(4) layer: u32,
+    // A leaf in the wind stands at position + flutter.xyz * sin(rate * t + flutter.w);
+    // zero for everything else (geometry.rs, `Vertex`).
+    @location(5) flutter: vec4<f32>,
+    @location(6) flutter_rate: f32,
 };
+
+fn model_position(v: VsIn) -> vec4<f32> {
+    let s = sin(v.flutter_rate * g.light.z + v.flutter.w);
+    return vec4<f32>(v.position + v.flutter.xyz * s, 1.0);
+}
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
@@ -57,14 +67,14 @@ struct VsOut {
 
 @vertex
 fn vs_shadow(v: VsIn) -> @builtin(position) vec4<f32> {
-    let world = m.world_from_model * vec4<f32>(v.position, 1.0);
+    let world = m.world_from_model * model_position(v);
     return g.light_view_proj * world;
 }
 
 @vertex
 fn vs_main(v: VsIn) -> VsOut {
     var o: VsOut;
-    let world = m.world_from_model * vec4<f32>(v.position, 1.0);
+    let world = m.world_from_model * model_position(v);
     o.clip = g.view_proj * world;
     o.ground = world.xy;
     o.normal = (m.world_from_model * vec4<f32>(v.normal, 0.0)).xyz;
