@@ -18,6 +18,7 @@ pub mod model;
 pub mod texture;
 pub mod toml_locate;
 mod validate;
+pub mod weather;
 
 use std::path::{Path, PathBuf};
 
@@ -25,6 +26,7 @@ pub use foliage::Foliage;
 pub use model::*;
 pub use texture::TextureName;
 use thiserror::Error;
+pub use weather::*;
 
 /// Why a scene could not be loaded.
 #[derive(Debug, Error)]

@@ -4,7 +4,7 @@
 //! Baked because llvmpipe shades every ground pixel: one filtered 8-bit lookup costs a
 //! fraction of the twelve lattice hashes per pixel it replaces.
 
-use qualnav_scenes::model::Clouds;
+use qualnav_scenes::Clouds;
 
 /// The cloud field is baked once into a tileable texture `CLOUD_PERIOD_CELLS` cloud
 /// sizes across, `CLOUD_TEXELS` texels a side (0.6 m a texel for 40 m clouds: finer
