@@ -29,16 +29,6 @@ pub struct Vertex {
 }
 
 impl Vertex {
-    /// Where the vertex stands at `time_s` (a leaf in the wind moves; nothing else does).
-    pub fn position_at(&self, time_s: f64) -> [f64; 3] {
-        let p = self.position.map(f64::from);
-        if self.flutter_rate == 0.0 {
-            return p;
-        }
-        let s = (f64::from(self.flutter_rate) * time_s + f64::from(self.flutter[3])).sin();
-        [0, 1, 2].map(|k| p[k] + f64::from(self.flutter[k]) * s)
-    }
-
     /// How far the vertex can stray from `position`, metres, per axis.
     pub fn flutter_reach(&self) -> [f64; 3] {
         [0, 1, 2].map(|k| f64::from(self.flutter[k].abs()))
