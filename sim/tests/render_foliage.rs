@@ -222,7 +222,7 @@ fn in_a_wind_the_leaves_flutter_and_the_census_sees_them_where_the_image_does() 
         "the census disagrees with the image at its own time: {same0:.3}, {same1:.3}"
     );
     assert!(
-        crossed > 5.0 * same0.max(same1),
+        crossed > 0.1 && crossed > 5.0 * same0.max(same1),
         "the census at another time should not match the image: {crossed:.3}"
     );
     // A point on a leaf, followed with the leaf: where it stands later is what the
