@@ -199,6 +199,11 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         c.in_range(&p.key("sway_m"), wind.sway_m, 0.0, 1.0)?;
         // Shorter than a tenth of a second would alias at any camera's frame rate.
         c.in_range(&p.key("period_s"), wind.period_s, 0.1, 600.0)?;
+        // Wind moves [[foliage]] cards only: in a world without them it would be a
+        // setting that silently does nothing.
+        if scene.foliage.is_empty() {
+            return Err(c.invalid(&p, "wind moves [[foliage]] cards, and this world has none"));
+        }
     }
 
     for (i, plane) in scene.planes.iter().enumerate() {

@@ -528,3 +528,9 @@ fn bad_wind_is_rejected_naming_the_field_and_its_line() {
     let e = err(&base.replace("period_s = 2", "gusts = 2"));
     assert!(e.to_string().contains("gusts"), "{e}");
 }
+
+#[test]
+fn wind_in_a_world_without_foliage_is_rejected() {
+    let text = format!("{GOOD}\n[wind]\nsway_m = 0.05\n");
+    assert_invalid(&text, "[wind]", "wind", "[[foliage]]");
+}
