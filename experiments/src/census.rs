@@ -9,10 +9,12 @@
 //! it) has no 3D point, so where it is found cannot be checked: those are counted apart,
 //! not as off target.
 
+use std::collections::BTreeMap;
+
 use qualnav::klt::Point;
 use qualnav::replay::Decision;
 use qualnav::route::Route;
-use qualnav::teach::TeachStep;
+use qualnav::teach::{DroppedFeature, TeachStep};
 use qualnav_sim::census::{Anchor, Census, Surface};
 use qualnav_sim::physics::RigidPose;
 use serde::Serialize;
@@ -89,6 +91,22 @@ pub struct FeatureCensus {
     pub teach_selected: SurfaceCounts,
     /// Every feature stored in the route (survived its whole segment).
     pub teach_stored: SurfaceCounts,
+    /// Of `teach_stored`, those whose milestone position is off target: the tracker
+    /// carried them onto something else while teaching, so the route stores a wrong
+    /// correspondence (by the surface they were taught on).
+    pub teach_mistracked: SurfaceCounts,
+    /// Of `teach_stored`, those taught on the sky: no 3D point to check them against.
+    pub teach_unchecked: usize,
+    /// Every feature the tracker lost while teaching, before its segment's milestone (by
+    /// the surface it was selected on).
+    pub teach_dropped: SurfaceCounts,
+    /// Of `teach_dropped`, those already off target where they were last tracked: the
+    /// tracker had slid onto something else before it let them go.
+    pub teach_dropped_off_target: SurfaceCounts,
+    /// Of `teach_dropped`, those selected on the sky (not checked).
+    pub teach_dropped_unchecked: usize,
+    /// `teach_dropped` by the tracker's reason (`large_residue`, `out_of_image`, …).
+    pub teach_dropped_by_reason: BTreeMap<String, usize>,
     /// Every stored feature found again where a replay segment starts (or resumes).
     pub replay_found: SurfaceCounts,
     /// Of `replay_found`, those found off target (see the module docs), by the surface
@@ -104,18 +122,64 @@ impl FeatureCensus {
         self.replay_found.total() - self.replay_unchecked.total()
     }
 
-    /// "12 of 3456 (0 %)": the off-target count among the checked features.
-    pub fn off_target_text(&self) -> String {
-        let checked = self.replay_checked();
-        if checked == 0 {
-            return "—".into();
-        }
-        let off = self.replay_off_target.total();
-        format!(
-            "{off} of {checked} ({:.0} %)",
-            100.0 * off as f64 / checked as f64
-        )
+    /// Stored features whose milestone position could be checked (not taught on the
+    /// sky).
+    pub fn teach_checked(&self) -> usize {
+        self.teach_stored.total() - self.teach_unchecked
     }
+
+    /// "12 of 3456 (0 %)": the off-target count among the checked features found at
+    /// replay segment starts.
+    pub fn off_target_text(&self) -> String {
+        count_of_text(self.replay_off_target.total(), self.replay_checked())
+    }
+
+    /// "12 of 3456 (0 %)": the stored features mistracked while teaching, among the
+    /// checked ones.
+    pub fn mistracked_text(&self) -> String {
+        count_of_text(self.teach_mistracked.total(), self.teach_checked())
+    }
+
+    /// "3012 of 3750 (80 %): large_residue 61 % · out_of_image 30 % · …; 410 of the 2900
+    /// checked (14 %) already off target": the selected features teaching lost, why, and
+    /// how many of them the tracker had carried off their point first.
+    pub fn dropped_text(&self) -> String {
+        let dropped = self.teach_dropped.total();
+        if dropped == 0 {
+            return "none".into();
+        }
+        let mut reasons: Vec<(&String, &usize)> = self.teach_dropped_by_reason.iter().collect();
+        reasons.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+        let reasons = reasons
+            .iter()
+            .map(|(r, n)| format!("{r} {:.0} %", 100.0 * **n as f64 / dropped as f64))
+            .collect::<Vec<_>>()
+            .join(" · ");
+        let checked = dropped - self.teach_dropped_unchecked;
+        let off = self.teach_dropped_off_target.total();
+        let mut text = format!(
+            "{}: {reasons}",
+            count_of_text(dropped, self.teach_selected.total())
+        );
+        if checked > 0 {
+            text.push_str(&format!(
+                "; {off} of the {checked} checked ({:.0} %) already off target",
+                100.0 * off as f64 / checked as f64
+            ));
+        }
+        text
+    }
+}
+
+/// "`part` of `whole` (share %)", or "—" when `whole` is 0.
+fn count_of_text(part: usize, whole: usize) -> String {
+    if whole == 0 {
+        return "—".into();
+    }
+    format!(
+        "{part} of {whole} ({:.0} %)",
+        100.0 * part as f64 / whole as f64
+    )
 }
 
 /// Collects the census while a trial runs.
@@ -124,6 +188,10 @@ pub struct CensusTally {
     census_counts: FeatureCensus,
     /// The robot's pose at every teach frame.
     teach_poses: Vec<RigidPose>,
+    /// The time of the previous teach frame, seconds.
+    previous_time_s: f64,
+    /// The pose and time of the open teaching segment's first frame.
+    segment_start: Option<(RigidPose, f64)>,
     /// Per segment, per stored feature: its taught 3D point, followed as its surface
     /// moves (a leaf in the wind); None: sky.
     stored_points: Vec<Vec<Option<Anchor>>>,
@@ -135,16 +203,28 @@ impl CensusTally {
             census,
             census_counts: FeatureCensus::default(),
             teach_poses: Vec::new(),
+            previous_time_s: 0.0,
+            segment_start: None,
             stored_points: Vec::new(),
         }
     }
 
     /// A teach frame: the robot stood at `pose` at `time_s`.
     pub fn teach_frame(&mut self, pose: &RigidPose, time_s: f64, step: &TeachStep) {
+        // The features dropped in this frame belong to the segment opened before it
+        // (a milestone frame closes that one before it opens the next).
+        let previous_pose = self.teach_poses.last().copied();
+        if let (Some((start, start_time_s)), Some(previous)) = (self.segment_start, previous_pose) {
+            for d in &step.dropped {
+                self.dropped(&start, start_time_s, &previous, d);
+            }
+        }
         self.teach_poses.push(*pose);
+        self.previous_time_s = time_s;
         // A segment starts on the first frame and on every frame that closed one: its
         // candidates are then the features just selected.
         if step.frame_index == 0 || step.closed.is_some() {
+            self.segment_start = Some((*pose, time_s));
             for &p in &step.points {
                 let hit = self.census.look(pose, time_s, p);
                 self.census_counts.teach_selected.add(hit.surface);
@@ -152,21 +232,60 @@ impl CensusTally {
         }
     }
 
-    /// The route as taught: classifies its stored features in their first images.
+    /// A feature lost while teaching: what it was selected on, why it was lost, and
+    /// whether it was still on its point where it was last tracked (the previous frame).
+    fn dropped(
+        &mut self,
+        start: &RigidPose,
+        start_time_s: f64,
+        previous: &RigidPose,
+        d: &DroppedFeature,
+    ) {
+        let hit = self.census.look(start, start_time_s, d.first);
+        let counts = &mut self.census_counts;
+        counts.teach_dropped.add(hit.surface);
+        *counts
+            .teach_dropped_by_reason
+            .entry(d.reason.as_str().to_string())
+            .or_default() += 1;
+        let point = hit.anchor(start_time_s).map(|a| a.at(self.previous_time_s));
+        match found_place(&self.census, previous, point, d.last) {
+            FoundPlace::OnTarget => {}
+            FoundPlace::OffTarget => counts.teach_dropped_off_target.add(hit.surface),
+            FoundPlace::Unchecked => counts.teach_dropped_unchecked += 1,
+        }
+    }
+
+    /// The route as taught: classifies its stored features in their first images, and
+    /// checks each one's milestone position against where its taught point then
+    /// projects (the tracker may have carried it onto a look-alike while teaching).
     pub fn taught(&mut self, route: &Route) {
         self.stored_points = route
             .segments
             .iter()
             .map(|seg| {
                 let pose = self.teach_poses.get(seg.first_frame as usize).copied();
+                let milestone_pose = self.teach_poses.get(seg.milestone_frame as usize);
                 seg.features
                     .iter()
                     .map(|f| {
                         let hit =
                             pose.map(|pose| self.census.look(&pose, seg.first_time_s, f.first));
                         let surface = hit.map_or(Surface::Sky, |h| h.surface);
-                        self.census_counts.teach_stored.add(surface);
-                        hit.and_then(|h| h.anchor(seg.first_time_s))
+                        let counts = &mut self.census_counts;
+                        counts.teach_stored.add(surface);
+                        let anchor = hit.and_then(|h| h.anchor(seg.first_time_s));
+                        match (anchor, milestone_pose) {
+                            (Some(a), Some(at)) => {
+                                let point = Some(a.at(seg.milestone_time_s));
+                                let place = found_place(&self.census, at, point, f.milestone);
+                                if place == FoundPlace::OffTarget {
+                                    counts.teach_mistracked.add(surface);
+                                }
+                            }
+                            _ => counts.teach_unchecked += 1,
+                        }
+                        anchor
                     })
                     .collect()
             })
@@ -235,7 +354,16 @@ pub fn census_md(c: &FeatureCensus) -> String {
     );
     let rows = [
         ("selected while teaching", &c.teach_selected),
+        ("dropped while teaching", &c.teach_dropped),
+        (
+            "… of them already off target when dropped",
+            &c.teach_dropped_off_target,
+        ),
         ("stored in the route", &c.teach_stored),
+        (
+            "… of them off their point at the milestone (mistracked while teaching)",
+            &c.teach_mistracked,
+        ),
         ("found at replay segment starts", &c.replay_found),
         ("… of them off target", &c.replay_off_target),
         (
@@ -265,66 +393,4 @@ pub fn census_md(c: &FeatureCensus) -> String {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use qualnav_scenes::Scene;
-    use qualnav_sim::camera::CameraModel;
-
-    /// A wall 10 m ahead of the robot, sky above it.
-    const WORLD: &str = r#"
-name = "wall ahead"
-[[box]]
-pose = { position_m = [10.5, 0, 0] }
-size_m = [1, 6, 2.5]
-material = { texture = "bricks" }
-"#;
-
-    #[test]
-    fn a_found_feature_is_checked_against_its_taught_point_unless_taught_on_the_sky() {
-        let scene = Scene::from_toml_str(WORLD).expect("the test world parses");
-        let camera = CameraModel::webcam();
-        let census = Census::new(&scene, &camera).expect("census");
-        let robot = RigidPose {
-            translation_m: [0.0, 0.0, 0.0],
-            rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
-        };
-        let (w, h) = (camera.width as f32, camera.height as f32);
-        let on_wall = Point::new(w / 2.0, h / 2.0);
-        let hit = census.look(&robot, 0.0, on_wall);
-        assert_eq!(hit.surface, Surface::Structure);
-        let taught = hit.point_m;
-        assert!(taught.is_some(), "the wall gives a 3D point");
-        let place = |found: Point| found_place(&census, &robot, taught, found);
-        assert_eq!(place(on_wall), FoundPlace::OnTarget);
-        let near = Point::new(on_wall.x + OFF_TARGET_PX - 0.5, on_wall.y);
-        assert_eq!(place(near), FoundPlace::OnTarget);
-        let beside = Point::new(on_wall.x + OFF_TARGET_PX + 1.0, on_wall.y);
-        assert_eq!(place(beside), FoundPlace::OffTarget);
-        // A point behind the camera projects nowhere: whatever was found is not it.
-        let behind = Some([-5.0, 0.0, 1.0]);
-        assert_eq!(
-            found_place(&census, &robot, behind, on_wall),
-            FoundPlace::OffTarget
-        );
-        // Taught on the sky (above the wall): nothing to check, wherever it is found.
-        let sky = census.look(&robot, 0.0, Point::new(w / 2.0, 2.0));
-        assert_eq!(sky.surface, Surface::Sky);
-        assert_eq!(
-            found_place(&census, &robot, sky.point_m, on_wall),
-            FoundPlace::Unchecked
-        );
-    }
-
-    #[test]
-    fn off_target_share_counts_only_the_checked_features() {
-        let mut c = FeatureCensus::default();
-        c.replay_found.structure = 8;
-        c.replay_found.sky = 2;
-        c.replay_unchecked.sky = 2;
-        c.replay_off_target.structure = 2;
-        assert_eq!(c.replay_checked(), 8);
-        assert_eq!(c.off_target_text(), "2 of 8 (25 %)");
-        c.replay_unchecked.structure = 8;
-        assert_eq!(c.off_target_text(), "—");
-    }
-}
+mod tests;

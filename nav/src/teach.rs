@@ -11,7 +11,7 @@ use thiserror::Error;
 
 use crate::drive::{Frame, check_frame, frame_error_into};
 use crate::image::Pyramid;
-use crate::klt::{KltConfig, Point, select_features, track_features};
+use crate::klt::{KltConfig, LostReason, Point, TrackStatus, select_features, track_features};
 use crate::route::{Route, RouteSettings, Segment, StoredFeature};
 
 /// Teaching parameters; `Default` gives the paper's values (§IV-A, §V).
@@ -117,6 +117,20 @@ pub struct TeachStep {
     pub closed: Option<(usize, usize)>,
     /// This frame's position of each tracked feature (for display).
     pub points: Vec<Point>,
+    /// The features of the segment being tracked that the tracker lost in this frame:
+    /// they will not be stored.
+    pub dropped: Vec<DroppedFeature>,
+}
+
+/// A feature lost while teaching, before its segment's milestone.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DroppedFeature {
+    /// Where it was selected, in its segment's first image.
+    pub first: Point,
+    /// Where it was last tracked, in the previous frame.
+    pub last: Point,
+    /// Why the tracker lost it.
+    pub reason: LostReason,
 }
 
 #[derive(Clone)]
@@ -210,14 +224,22 @@ impl Teacher {
         let pyramid = Pyramid::new(&frame.image, self.config.klt.pyramid_levels);
 
         let mut closed = None;
+        let mut dropped = Vec::new();
         if let (Some(open), Some(previous)) = (self.open.as_mut(), self.previous.as_ref()) {
             let points: Vec<Point> = open.candidates.iter().map(|c| c.current).collect();
             let tracks = track_features(&self.config.klt, previous, &pyramid, &points, None);
             let mut kept = Vec::with_capacity(open.candidates.len());
             for (mut c, t) in open.candidates.drain(..).zip(tracks) {
-                if t.status.is_tracked() {
-                    c.current = t.point;
-                    kept.push(c);
+                match t.status {
+                    TrackStatus::Tracked => {
+                        c.current = t.point;
+                        kept.push(c);
+                    }
+                    TrackStatus::Lost(reason) => dropped.push(DroppedFeature {
+                        first: c.first,
+                        last: c.current,
+                        reason,
+                    }),
                 }
             }
             open.candidates = kept;
@@ -244,6 +266,7 @@ impl Teacher {
             selected: open.selected,
             closed,
             points: open.candidates.iter().map(|c| c.current).collect(),
+            dropped,
         })
     }
 

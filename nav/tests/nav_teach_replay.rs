@@ -8,9 +8,10 @@ use std::sync::OnceLock;
 
 use qualnav::control::{Command, Turn, Vote};
 use qualnav::drive::Frame;
+use qualnav::klt::Point;
 use qualnav::replay::{Decision, ReplayConfig, ReplayState, Replayer};
 use qualnav::route::Route;
-use qualnav::teach::{TeachConfig, TeachError, Teacher};
+use qualnav::teach::{DroppedFeature, TeachConfig, TeachError, Teacher};
 use support::*;
 
 struct Fixture {
@@ -78,6 +79,50 @@ fn teaching_cuts_segments_of_constant_travel_time() {
     assert_eq!(route.settings.image_width, 320);
     assert_eq!(route.settings.image_height, 240);
     assert_eq!(route.settings.patch_size, 25);
+}
+
+#[test]
+fn every_selected_feature_is_stored_or_reported_dropped_with_where_it_was_last() {
+    let f = fixture();
+    let mut teacher = Teacher::new(TeachConfig::default()).unwrap();
+    let mut selected: Vec<Vec<Point>> = Vec::new();
+    let mut dropped: Vec<Vec<DroppedFeature>> = Vec::new();
+    let mut last_points: Vec<Point> = Vec::new();
+    for frame in &f.taught {
+        let step = teacher.step(frame).unwrap();
+        // Features dropped on a milestone frame belong to the segment it closed.
+        let owner = step.closed.map_or(step.segment, |(closed, _)| closed);
+        for d in &step.dropped {
+            assert!(
+                last_points.contains(&d.last),
+                "a dropped feature's last position is where the previous frame had it"
+            );
+        }
+        if dropped.len() <= owner {
+            dropped.resize(owner + 1, Vec::new());
+        }
+        dropped[owner].extend(step.dropped.iter().copied());
+        if step.frame_index == 0 || step.closed.is_some() {
+            selected.push(step.points.clone());
+        }
+        last_points = step.points;
+    }
+    let route = teacher.finish().unwrap();
+    let mut any_dropped = 0;
+    for (i, seg) in route.segments.iter().enumerate() {
+        let dropped = dropped.get(i).map_or(&[][..], Vec::as_slice);
+        assert_eq!(
+            seg.features.len() + dropped.len(),
+            selected[i].len(),
+            "segment {i}: stored + dropped = selected"
+        );
+        for d in dropped {
+            assert!(selected[i].contains(&d.first), "segment {i}: {d:?}");
+        }
+        any_dropped += dropped.len();
+    }
+    // The camera drives forward: features near the edges leave the image.
+    assert!(any_dropped > 0, "some features are dropped");
 }
 
 #[test]

@@ -2,6 +2,7 @@
 
 use std::fmt::Write as _;
 
+use crate::census::SurfaceCounts;
 use crate::runner::{Outcome, TrialResult};
 
 /// One trial run with several sensor-noise seeds (`qualnav batch --seeds N`).
@@ -22,10 +23,11 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
     let mut s = String::from(
         "\n## Across seeds\n\nThe same trial with different sensor-noise seeds (`qualnav batch --seeds N`; \
          the seed is the only thing that changes). Errors m: median / 90th percentile (nearest rank) over the \
-         finished runs. Census over all seeds: where the stored features lay, and the share of those found at \
-         replay segment starts (taught on a surface, not the sky) that were off target. Per seed: outcome, segments reached, max / final error m.\n\n\
-         | trial | paper: outcome | finished | max error | final error | stored on | off target | per seed |\n\
-         |---|---|---|---|---|---|---|---|\n",
+         finished runs. Census over all seeds: where the stored features lay, the share of them (taught on a \
+         surface, not the sky) mistracked while teaching, and the share of those found at replay segment starts \
+         that were off target. Per seed: outcome, segments reached, max / final error m.\n\n\
+         | trial | paper: outcome | finished | max error | final error | stored on | mistracked while teaching | off target | per seed |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
     );
     for g in groups {
         let ran: Vec<&TrialResult> = g.runs.iter().filter_map(|(_, r)| r.ok()).collect();
@@ -41,18 +43,24 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
         };
         let max_error = spread(finished.iter().map(|r| r.metrics.max_error_m).collect());
         let final_error = spread(finished.iter().map(|r| r.metrics.final_error_m).collect());
-        let mut stored = crate::census::SurfaceCounts::default();
+        let (mut stored, mut teach_checked, mut mistracked) = (SurfaceCounts::default(), 0, 0);
         let (mut checked, mut off) = (0, 0);
         for r in &ran {
             stored.merge(&r.census.teach_stored);
+            teach_checked += r.census.teach_checked();
+            mistracked += r.census.teach_mistracked.total();
             checked += r.census.replay_checked();
             off += r.census.replay_off_target.total();
         }
-        let off_target = if checked == 0 {
-            "—".to_string()
-        } else {
-            format!("{:.0} % of {checked}", 100.0 * off as f64 / checked as f64)
+        let share_of = |part: usize, whole: usize| {
+            if whole == 0 {
+                "—".to_string()
+            } else {
+                format!("{:.0} % of {whole}", 100.0 * part as f64 / whole as f64)
+            }
         };
+        let mistracked = share_of(mistracked, teach_checked);
+        let off_target = share_of(off, checked);
         let per_seed: Vec<String> = g
             .runs
             .iter()
@@ -70,7 +78,7 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
             .collect();
         let _ = writeln!(
             s,
-            "| {} | {} | **{}/{}** | {max_error} | {final_error} | {} | {off_target} | {} |",
+            "| {} | {} | **{}/{}** | {max_error} | {final_error} | {} | {mistracked} | {off_target} | {} |",
             g.name,
             g.paper.outcome_text(),
             finished.len(),

@@ -104,16 +104,18 @@ pub fn summary_md(
             "\n## Feature census\n\nWhat the features lay on (ray casts into the scene; per trial in its \
              summary.md): the features stored while teaching and those found again at the replay's segment \
              starts; *off target* = found more than 3 px from where their taught point projects, of those taught \
-             on a surface (a feature taught on the sky has no point to check).\n\n\
-             | trial | stored | found at segment starts | off target |\n|---|---|---|---|\n",
+             on a surface (a feature taught on the sky has no point to check); *mistracked while teaching* = \
+             stored features whose milestone position is off target in the same way.\n\n\
+             | trial | stored | mistracked while teaching | found at segment starts | off target |\n|---|---|---|---|---|\n",
         );
         for r in ran {
             let c = &r.census;
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} |",
                 r.name,
                 c.teach_stored.shares(),
+                c.mistracked_text(),
                 c.replay_found.shares(),
                 c.off_target_text()
             );

@@ -254,11 +254,17 @@ pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
         "## Feature census\n\nWhat the features lay on (ray casts from the camera through each \
          feature into the simulated scene). Off target: stored features found at a replay segment \
          start more than {:.0} px from where their taught 3D point projects — matched onto \
-         something else. Features taught on the sky have no 3D point and are not checked. Off \
-         target: {} of the {} found that were checked.\n\n{}",
+         something else. Mistracked while teaching: stored features whose milestone position is \
+         off target in the same way — the tracker carried them onto something else during their \
+         segment, so the route stores a wrong correspondence. Dropped while teaching: selected \
+         features the tracker lost before the milestone (already off target: farther than that \
+         from their point where last tracked). Features taught on the sky have no 3D point and \
+         are not checked. Dropped while teaching: {}. Mistracked while teaching: {}; off target \
+         at replay segment starts: {}.\n\n{}",
         crate::census::OFF_TARGET_PX,
-        c.replay_off_target.total(),
-        c.replay_checked(),
+        c.dropped_text(),
+        c.mistracked_text(),
+        c.off_target_text(),
         crate::census::census_md(c)
     );
     s.push_str("## Files\n\n`metrics.json`, `trajectory.csv`, `decisions.csv` (per replay frame: segment, state, command, N_L, N_R, tracked, stored, MSE, milestone frame).\n");
