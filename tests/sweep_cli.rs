@@ -106,13 +106,45 @@ fn a_planned_sweep_runs_in_shards_and_matches_a_local_run() {
     assert_eq!(rows.len(), 5, "{rows:?}");
     assert_eq!(
         rows[0],
-        "index,cell,replay.start_offset.lateral_m,seed,outcome,segments_reached,segments,stops,max_error_m,final_error_m,mean_error_m,progress"
+        "index,cell,replay.start_offset.lateral_m,seed,outcome,segments_reached,segments,stops,max_error_m,final_error_m,mean_error_m,progress,\
+         selected,dropped,stored,teach_checked,mistracked,replay_checked,off_target"
     );
     assert!(rows[1].starts_with("0,0,0,3,"), "{}", rows[1]);
     assert!(rows[4].starts_with("3,1,0.1,4,"), "{}", rows[4]);
+    // Every run's census: features were selected, and each count is part of its whole.
+    for row in &rows[1..] {
+        let n: Vec<usize> = row
+            .split(',')
+            .skip(12)
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let [
+            selected,
+            dropped,
+            stored,
+            teach_checked,
+            mistracked,
+            replay_checked,
+            off,
+        ] = n[..]
+        else {
+            panic!("seven census counts: {row}")
+        };
+        assert!(selected > 0 && stored > 0, "{row}");
+        assert!(dropped + stored <= selected, "{row}");
+        assert!(
+            mistracked <= teach_checked && teach_checked <= stored,
+            "{row}"
+        );
+        assert!(off <= replay_checked, "{row}");
+    }
     let summary = std::fs::read_to_string(shards.join("summary.md")).unwrap();
     assert!(
         summary.contains("| lateral_m | finished | success | 95 % interval"),
+        "{summary}"
+    );
+    assert!(
+        summary.contains("| stored per segment | dropped while teaching |"),
         "{summary}"
     );
     assert!(

@@ -10,7 +10,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::plan::{Plan, PlannedRun, setting_label};
-use super::store::{RunRecord, RunState};
+use super::store::{RunCensus, RunRecord, RunState};
 use super::{SweepError, store};
 use crate::charts::sweep::{
     CellPoint, Z_95, error_distribution_chart, success_heatmap, success_rate_chart, wilson_interval,
@@ -66,7 +66,8 @@ impl Collected {
 }
 
 /// `runs.csv`: index, cell, every swept field, seed, outcome, segments reached,
-/// segments, stops, max/final/mean error, progress, wall time. Runs that failed have
+/// segments, stops, max/final/mean error, progress, the census counts
+/// ([`RunCensus::COLUMNS`]), wall time. Runs that failed have
 /// outcome `error` and empty numbers; runs not run yet have no row.
 pub fn runs_csv(c: &Collected) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
@@ -88,28 +89,35 @@ pub fn runs_csv(c: &Collected) -> String {
         "final_error_m",
         "mean_error_m",
         "progress",
-        "wall_s",
     ]);
+    header.extend(RunCensus::COLUMNS);
+    header.push("wall_s");
     w.write_record(&header).expect("writing to memory");
     for (run, state) in c.plan.runs.iter().zip(&c.states) {
         let mut row = vec![run.index.to_string(), run.cell.to_string()];
         row.extend(run.settings.iter().map(setting_label));
         row.push(run.seed.to_string());
         match state {
-            RunState::Finished(r) => row.extend([
-                r.outcome.clone(),
-                r.segments_reached.to_string(),
-                r.segments.to_string(),
-                r.stops.to_string(),
-                r.max_error_m.to_string(),
-                r.final_error_m.to_string(),
-                r.mean_error_m.to_string(),
-                r.progress.to_string(),
-                format!("{:.1}", r.wall_s),
-            ]),
+            RunState::Finished(r) => {
+                row.extend([
+                    r.outcome.clone(),
+                    r.segments_reached.to_string(),
+                    r.segments.to_string(),
+                    r.stops.to_string(),
+                    r.max_error_m.to_string(),
+                    r.final_error_m.to_string(),
+                    r.mean_error_m.to_string(),
+                    r.progress.to_string(),
+                ]);
+                match &r.census {
+                    Some(c) => row.extend(c.values().map(|n| n.to_string())),
+                    None => row.resize(row.len() + RunCensus::COLUMNS.len(), String::new()),
+                }
+                row.push(format!("{:.1}", r.wall_s));
+            }
             RunState::Failed(_) => {
                 row.push("error".into());
-                row.extend(std::iter::repeat_n(String::new(), 9));
+                row.resize(header.len(), String::new());
             }
             RunState::Missing => continue,
         }
@@ -300,6 +308,10 @@ pub fn summary_md(c: &Collected, dir: &Path, plots: &[(String, PathBuf)]) -> Str
             "95 % interval",
             "median max error (m)",
             "median final error (m)",
+            "stored per segment",
+            "dropped while teaching",
+            "mistracked while teaching",
+            "off target at segment starts",
         ]
         .map(String::from),
     );
@@ -326,11 +338,16 @@ pub fn summary_md(c: &Collected, dir: &Path, plots: &[(String, PathBuf)]) -> Str
                 .filter(|r| r.finished())
                 .map(|r| r.final_error_m),
         )));
+        row.extend(census_cells(&cell.records));
         let _ = writeln!(s, "| {} |", row.join(" | "));
     }
     let _ = writeln!(
         s,
-        "\nThe max error is over every run with a result (a lost run's too); the final error over the finished runs."
+        "\nThe max error is over every run with a result (a lost run's too); the final error over the finished runs. \
+         The census columns pool the cell's runs (a trial's `summary.md` explains them): features stored per taught \
+         segment; of the selected features, those the tracker lost before their milestone; of the stored ones taught \
+         on a surface, those whose milestone position is more than 3 px off their taught point; of those found at \
+         replay segment starts, those found off target."
     );
     if !plots.is_empty() {
         let _ = writeln!(s, "\n## Plots\n");
@@ -353,6 +370,37 @@ pub fn summary_md(c: &Collected, dir: &Path, plots: &[(String, PathBuf)]) -> Str
         );
     }
     s
+}
+
+/// A cell's census columns: stored per segment, dropped, mistracked, off target ("—"
+/// where a run's result has no census).
+fn census_cells(records: &[&RunRecord]) -> [String; 4] {
+    let Some(censuses) = records
+        .iter()
+        .map(|r| r.census.as_ref())
+        .collect::<Option<Vec<&RunCensus>>>()
+    else {
+        return std::array::from_fn(|_| "—".to_string());
+    };
+    let sum = |f: fn(&RunCensus) -> usize| censuses.iter().map(|c| f(c)).sum::<usize>();
+    let segments: usize = records.iter().map(|r| r.segments).sum();
+    let share = |part: usize, whole: usize| {
+        if whole == 0 {
+            "—".to_string()
+        } else {
+            format!("{} of {whole}", percent(part, whole))
+        }
+    };
+    [
+        if segments == 0 {
+            "—".to_string()
+        } else {
+            format!("{:.1}", sum(|c| c.stored) as f64 / segments as f64)
+        },
+        share(sum(|c| c.dropped), sum(|c| c.selected)),
+        share(sum(|c| c.mistracked), sum(|c| c.teach_checked)),
+        share(sum(|c| c.off_target), sum(|c| c.replay_checked)),
+    ]
 }
 
 /// The commands that run the failed and missing runs: one machine, and a Slurm array.

@@ -43,6 +43,68 @@ pub struct RunRecord {
     pub wall_s: f64,
     /// The renderer's adapter (Mesa's llvmpipe/lavapipe, a GPU).
     pub adapter: String,
+    /// The run's feature census in counts; None in results of builds before it was kept.
+    #[serde(default)]
+    pub census: Option<RunCensus>,
+}
+
+/// What a sweep keeps of a run's feature census ([`crate::census::FeatureCensus`]):
+/// the counts its shares are made of, so that a cell's shares pool its runs.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunCensus {
+    /// Features selected at the taught segments' first images.
+    pub selected: usize,
+    /// Of them, lost by the tracker before their milestone.
+    pub dropped: usize,
+    /// Features stored in the route.
+    pub stored: usize,
+    /// Stored features taught on a surface (not the sky), whose milestone position
+    /// could be checked.
+    pub teach_checked: usize,
+    /// Of them, off target at the milestone: mistracked while teaching.
+    pub mistracked: usize,
+    /// Stored features found at replay segment starts and taught on a surface.
+    pub replay_checked: usize,
+    /// Of them, found off target.
+    pub off_target: usize,
+}
+
+impl RunCensus {
+    fn of(c: &crate::census::FeatureCensus) -> RunCensus {
+        RunCensus {
+            selected: c.teach_selected.total(),
+            dropped: c.teach_dropped.total(),
+            stored: c.teach_stored.total(),
+            teach_checked: c.teach_checked(),
+            mistracked: c.teach_mistracked.total(),
+            replay_checked: c.replay_checked(),
+            off_target: c.replay_off_target.total(),
+        }
+    }
+
+    /// The counts in `runs.csv`'s column order ([`RunCensus::COLUMNS`]).
+    pub fn values(&self) -> [usize; 7] {
+        [
+            self.selected,
+            self.dropped,
+            self.stored,
+            self.teach_checked,
+            self.mistracked,
+            self.replay_checked,
+            self.off_target,
+        ]
+    }
+
+    /// `runs.csv`'s names for [`RunCensus::values`].
+    pub const COLUMNS: [&'static str; 7] = [
+        "selected",
+        "dropped",
+        "stored",
+        "teach_checked",
+        "mistracked",
+        "replay_checked",
+        "off_target",
+    ];
 }
 
 impl RunRecord {
@@ -62,6 +124,7 @@ impl RunRecord {
             progress: r.metrics.progress,
             wall_s: r.wall.total_s,
             adapter: r.adapter.clone(),
+            census: Some(RunCensus::of(&r.census)),
         }
     }
 
