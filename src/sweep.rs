@@ -29,7 +29,8 @@ sweep file's line.
 
 DIR holds plan.json (the run list), runs/NNNNN/ (one finished run each, moved into place
 complete: result.json, trial.json), logs/NNNNN.log, and the reports: runs.csv (one row per
-run), summary.md (success rate per cell with its 95 % Wilson interval, median errors),
+run, with its feature census in counts), summary.md (success rate per cell with its 95 %
+Wilson interval, median errors, the census pooled over the cell),
 success-<axis>.png, success-<x>-<y>.png (heatmap), max-error.png, final-error.png.
 
 The sweep is resumable: a finished run is never run again, and a run cut off by Ctrl-C
