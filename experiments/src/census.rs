@@ -8,6 +8,14 @@
 //! counted *off target*. A feature taught on the sky (a leaf's or a roof's edge against
 //! it) has no 3D point, so where it is found cannot be checked: those are counted apart,
 //! not as off target.
+//!
+//! The teaching run is checked the same way: a stored feature whose milestone position
+//! is off target was carried onto something else during its segment (*mistracked while
+//! teaching*: the route holds a wrong correspondence), and a feature the tracker lost
+//! before its milestone (*dropped*) is counted with the tracker's reason and checked
+//! where it was last tracked. Correct tracks dropped for their residue say the image is
+//! too noisy for its texture (dusk); tracks off target say the texture misleads the
+//! tracker (look-alikes, an edge it slides along).
 
 use std::collections::BTreeMap;
 
