@@ -114,7 +114,7 @@ pub struct FeatureCensus {
     /// Of `teach_dropped`, those selected on the sky (not checked).
     pub teach_dropped_unchecked: usize,
     /// `teach_dropped` by the tracker's reason (`large_residue`, `out_of_image`, …).
-    pub teach_dropped_by_reason: BTreeMap<String, usize>,
+    pub teach_dropped_by_reason: BTreeMap<&'static str, usize>,
     /// Every stored feature found again where a replay segment starts (or resumes).
     pub replay_found: SurfaceCounts,
     /// Of `replay_found`, those found off target (see the module docs), by the surface
@@ -156,7 +156,7 @@ impl FeatureCensus {
         if dropped == 0 {
             return "none".into();
         }
-        let mut reasons: Vec<(&String, &usize)> = self.teach_dropped_by_reason.iter().collect();
+        let mut reasons: Vec<(&&str, &usize)> = self.teach_dropped_by_reason.iter().collect();
         reasons.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
         let reasons = reasons
             .iter()
@@ -179,6 +179,14 @@ impl FeatureCensus {
     }
 }
 
+/// "share % of `whole`", or "—" when `whole` is 0 (the across-seeds and sweep tables).
+pub fn share_of_text(part: usize, whole: usize) -> String {
+    if whole == 0 {
+        return "—".into();
+    }
+    format!("{:.0} % of {whole}", 100.0 * part as f64 / whole as f64)
+}
+
 /// "`part` of `whole` (share %)", or "—" when `whole` is 0.
 fn count_of_text(part: usize, whole: usize) -> String {
     if whole == 0 {
@@ -194,10 +202,8 @@ fn count_of_text(part: usize, whole: usize) -> String {
 pub struct CensusTally {
     census: Census,
     census_counts: FeatureCensus,
-    /// The robot's pose at every teach frame.
-    teach_poses: Vec<RigidPose>,
-    /// The time of the previous teach frame, seconds.
-    previous_time_s: f64,
+    /// The robot's pose at every teach frame, and the frame's time in seconds.
+    teach_frames: Vec<(RigidPose, f64)>,
     /// The pose and time of the open teaching segment's first frame.
     segment_start: Option<(RigidPose, f64)>,
     /// Per segment, per stored feature: its taught 3D point, followed as its surface
@@ -210,8 +216,7 @@ impl CensusTally {
         Self {
             census,
             census_counts: FeatureCensus::default(),
-            teach_poses: Vec::new(),
-            previous_time_s: 0.0,
+            teach_frames: Vec::new(),
             segment_start: None,
             stored_points: Vec::new(),
         }
@@ -221,14 +226,12 @@ impl CensusTally {
     pub fn teach_frame(&mut self, pose: &RigidPose, time_s: f64, step: &TeachStep) {
         // The features dropped in this frame belong to the segment opened before it
         // (a milestone frame closes that one before it opens the next).
-        let previous_pose = self.teach_poses.last().copied();
-        if let (Some((start, start_time_s)), Some(previous)) = (self.segment_start, previous_pose) {
+        if let (Some(start), Some(&previous)) = (self.segment_start, self.teach_frames.last()) {
             for d in &step.dropped {
-                self.dropped(&start, start_time_s, &previous, d);
+                self.dropped(start, previous, d);
             }
         }
-        self.teach_poses.push(*pose);
-        self.previous_time_s = time_s;
+        self.teach_frames.push((*pose, time_s));
         // A segment starts on the first frame and on every frame that closed one: its
         // candidates are then the features just selected.
         if step.frame_index == 0 || step.closed.is_some() {
@@ -242,22 +245,23 @@ impl CensusTally {
 
     /// A feature lost while teaching: what it was selected on, why it was lost, and
     /// whether it was still on its point where it was last tracked (the previous frame).
+    /// `start` and `previous`: the pose and time of the segment's first frame and of the
+    /// frame before this one.
     fn dropped(
         &mut self,
-        start: &RigidPose,
-        start_time_s: f64,
-        previous: &RigidPose,
+        (start, start_time_s): (RigidPose, f64),
+        (previous, previous_time_s): (RigidPose, f64),
         d: &DroppedFeature,
     ) {
-        let hit = self.census.look(start, start_time_s, d.first);
+        let hit = self.census.look(&start, start_time_s, d.first);
         let counts = &mut self.census_counts;
         counts.teach_dropped.add(hit.surface);
         *counts
             .teach_dropped_by_reason
-            .entry(d.reason.as_str().to_string())
+            .entry(d.reason.as_str())
             .or_default() += 1;
-        let point = hit.anchor(start_time_s).map(|a| a.at(self.previous_time_s));
-        match found_place(&self.census, previous, point, d.last) {
+        let point = hit.anchor(start_time_s).map(|a| a.at(previous_time_s));
+        match found_place(&self.census, &previous, point, d.last) {
             FoundPlace::OnTarget => {}
             FoundPlace::OffTarget => counts.teach_dropped_off_target.add(hit.surface),
             FoundPlace::Unchecked => counts.teach_dropped_unchecked += 1,
@@ -272,8 +276,8 @@ impl CensusTally {
             .segments
             .iter()
             .map(|seg| {
-                let pose = self.teach_poses.get(seg.first_frame as usize).copied();
-                let milestone_pose = self.teach_poses.get(seg.milestone_frame as usize);
+                let pose = self.teach_frames.get(seg.first_frame as usize).map(|f| f.0);
+                let milestone_pose = self.teach_frames.get(seg.milestone_frame as usize);
                 seg.features
                     .iter()
                     .map(|f| {
@@ -284,7 +288,7 @@ impl CensusTally {
                         counts.teach_stored.add(surface);
                         let anchor = hit.and_then(|h| h.anchor(seg.first_time_s));
                         match (anchor, milestone_pose) {
-                            (Some(a), Some(at)) => {
+                            (Some(a), Some((at, _))) => {
                                 let point = Some(a.at(seg.milestone_time_s));
                                 let place = found_place(&self.census, at, point, f.milestone);
                                 if place == FoundPlace::OffTarget {

@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use crate::census::SurfaceCounts;
+use crate::census::{SurfaceCounts, share_of_text};
 use crate::runner::{Outcome, TrialResult};
 
 /// One trial run with several sensor-noise seeds (`qualnav batch --seeds N`).
@@ -52,15 +52,8 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
             checked += r.census.replay_checked();
             off += r.census.replay_off_target.total();
         }
-        let share_of = |part: usize, whole: usize| {
-            if whole == 0 {
-                "—".to_string()
-            } else {
-                format!("{:.0} % of {whole}", 100.0 * part as f64 / whole as f64)
-            }
-        };
-        let mistracked = share_of(mistracked, teach_checked);
-        let off_target = share_of(off, checked);
+        let mistracked = share_of_text(mistracked, teach_checked);
+        let off_target = share_of_text(off, checked);
         let per_seed: Vec<String> = g
             .runs
             .iter()

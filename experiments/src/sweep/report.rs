@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use super::plan::{Plan, PlannedRun, setting_label};
 use super::store::{RunCensus, RunRecord, RunState};
 use super::{SweepError, store};
+use crate::census::share_of_text;
 use crate::charts::sweep::{
     CellPoint, Z_95, error_distribution_chart, success_heatmap, success_rate_chart, wilson_interval,
 };
@@ -384,22 +385,15 @@ fn census_cells(records: &[&RunRecord]) -> [String; 4] {
     };
     let sum = |f: fn(&RunCensus) -> usize| censuses.iter().map(|c| f(c)).sum::<usize>();
     let segments: usize = records.iter().map(|r| r.segments).sum();
-    let share = |part: usize, whole: usize| {
-        if whole == 0 {
-            "—".to_string()
-        } else {
-            format!("{} of {whole}", percent(part, whole))
-        }
-    };
     [
         if segments == 0 {
             "—".to_string()
         } else {
             format!("{:.1}", sum(|c| c.stored) as f64 / segments as f64)
         },
-        share(sum(|c| c.dropped), sum(|c| c.selected)),
-        share(sum(|c| c.mistracked), sum(|c| c.teach_checked)),
-        share(sum(|c| c.off_target), sum(|c| c.replay_checked)),
+        share_of_text(sum(|c| c.dropped), sum(|c| c.selected)),
+        share_of_text(sum(|c| c.mistracked), sum(|c| c.teach_checked)),
+        share_of_text(sum(|c| c.off_target), sum(|c| c.replay_checked)),
     ]
 }
 
