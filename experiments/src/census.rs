@@ -16,6 +16,13 @@
 //! where it was last tracked. Correct tracks dropped for their residue say the image is
 //! too noisy for its texture (dusk); tracks off target say the texture misleads the
 //! tracker (look-alikes, an edge it slides along).
+//!
+//! A feature whose tracking window spans a depth edge where it was taught (two surfaces
+//! at different depths: a leaf against what lies behind it) is counted apart among the
+//! stored, mistracked and off-target ones: its corner is no point of either surface, so
+//! it drifts off the point under its centre with the parallax even when the tracker
+//! follows the corner faithfully. The off-target features *not* on a depth edge are the
+//! ones the tracker carried off a point of one surface.
 
 use std::collections::BTreeMap;
 
@@ -105,6 +112,14 @@ pub struct FeatureCensus {
     pub teach_mistracked: SurfaceCounts,
     /// Of `teach_stored`, those taught on the sky: no 3D point to check them against.
     pub teach_unchecked: usize,
+    /// Of `teach_stored`, those whose tracking window spanned a depth edge where they
+    /// were taught (`Census::spans_depth_edge`): the corner a tracker follows there is
+    /// no point of either surface, so they drift off their point with the parallax even
+    /// when tracked correctly.
+    pub teach_stored_on_edge: SurfaceCounts,
+    /// Of `teach_mistracked`, those on a depth edge where taught: the rest were carried
+    /// off a point of one surface (a look-alike, an edge slid along).
+    pub teach_mistracked_on_edge: SurfaceCounts,
     /// Every feature the tracker lost while teaching, before its segment's milestone (by
     /// the surface it was selected on).
     pub teach_dropped: SurfaceCounts,
@@ -122,6 +137,8 @@ pub struct FeatureCensus {
     pub replay_off_target: SurfaceCounts,
     /// Of `replay_found`, those taught on the sky: no 3D point to check them against.
     pub replay_unchecked: SurfaceCounts,
+    /// Of `replay_off_target`, those taught on a depth edge.
+    pub replay_off_target_on_edge: SurfaceCounts,
 }
 
 impl FeatureCensus {
@@ -136,16 +153,24 @@ impl FeatureCensus {
         self.teach_stored.total() - self.teach_unchecked
     }
 
-    /// "12 of 3456 (0 %)": the off-target count among the checked features found at
-    /// replay segment starts.
+    /// "12 of 3456 (0 %), 5 of them taught on a depth edge": the off-target count among
+    /// the checked features found at replay segment starts.
     pub fn off_target_text(&self) -> String {
-        count_of_text(self.replay_off_target.total(), self.replay_checked())
+        with_edges(
+            count_of_text(self.replay_off_target.total(), self.replay_checked()),
+            self.replay_off_target_on_edge.total(),
+            "taught on a depth edge",
+        )
     }
 
-    /// "12 of 3456 (0 %)": the stored features mistracked while teaching, among the
-    /// checked ones.
+    /// "12 of 3456 (0 %), 5 of them on a depth edge": the stored features mistracked
+    /// while teaching, among the checked ones.
     pub fn mistracked_text(&self) -> String {
-        count_of_text(self.teach_mistracked.total(), self.teach_checked())
+        with_edges(
+            count_of_text(self.teach_mistracked.total(), self.teach_checked()),
+            self.teach_mistracked_on_edge.total(),
+            "on a depth edge",
+        )
     }
 
     /// "3012 of 3750 (80 %): large_residue 61 % · out_of_image 30 % · …; 410 of the 2900
@@ -187,6 +212,15 @@ pub fn share_of_text(part: usize, whole: usize) -> String {
     format!("{:.0} % of {whole}", 100.0 * part as f64 / whole as f64)
 }
 
+/// `count` followed by how many of them were on a depth edge, when any were.
+fn with_edges(count: String, on_edge: usize, what: &str) -> String {
+    if on_edge == 0 {
+        count
+    } else {
+        format!("{count}, {on_edge} of them {what}")
+    }
+}
+
 /// "`part` of `whole` (share %)", or "—" when `whole` is 0.
 fn count_of_text(part: usize, whole: usize) -> String {
     if whole == 0 {
@@ -206,19 +240,31 @@ pub struct CensusTally {
     teach_frames: Vec<(RigidPose, f64)>,
     /// The pose and time of the open teaching segment's first frame.
     segment_start: Option<(RigidPose, f64)>,
-    /// Per segment, per stored feature: its taught 3D point, followed as its surface
-    /// moves (a leaf in the wind); None: sky.
-    stored_points: Vec<Vec<Option<Anchor>>>,
+    /// Per segment, per stored feature: where it was taught.
+    stored_points: Vec<Vec<TaughtPoint>>,
+    /// Half the side of the tracker's window, pixels (the depth-edge test's window).
+    window_half_px: i32,
+}
+
+/// Where a stored feature was taught.
+#[derive(Clone, Copy)]
+struct TaughtPoint {
+    /// Its 3D point, followed as its surface moves (a leaf in the wind); None: sky.
+    anchor: Option<Anchor>,
+    /// Its window spanned a depth edge there.
+    on_edge: bool,
 }
 
 impl CensusTally {
-    pub fn new(census: Census) -> Self {
+    /// A census of the features of a tracker whose window is `window_px` pixels wide.
+    pub fn new(census: Census, window_px: usize) -> Self {
         Self {
             census,
             census_counts: FeatureCensus::default(),
             teach_frames: Vec::new(),
             segment_start: None,
             stored_points: Vec::new(),
+            window_half_px: (window_px / 2) as i32,
         }
     }
 
@@ -284,8 +330,16 @@ impl CensusTally {
                         let hit =
                             pose.map(|pose| self.census.look(&pose, seg.first_time_s, f.first));
                         let surface = hit.map_or(Surface::Sky, |h| h.surface);
+                        let on_edge = pose.is_some_and(|pose| {
+                            let half = self.window_half_px;
+                            self.census
+                                .spans_depth_edge(&pose, seg.first_time_s, f.first, half)
+                        });
                         let counts = &mut self.census_counts;
                         counts.teach_stored.add(surface);
+                        if on_edge {
+                            counts.teach_stored_on_edge.add(surface);
+                        }
                         let anchor = hit.and_then(|h| h.anchor(seg.first_time_s));
                         match (anchor, milestone_pose) {
                             (Some(a), Some((at, _))) => {
@@ -293,11 +347,14 @@ impl CensusTally {
                                 let place = found_place(&self.census, at, point, f.milestone);
                                 if place == FoundPlace::OffTarget {
                                     counts.teach_mistracked.add(surface);
+                                    if on_edge {
+                                        counts.teach_mistracked_on_edge.add(surface);
+                                    }
                                 }
                             }
                             _ => counts.teach_unchecked += 1,
                         }
-                        anchor
+                        TaughtPoint { anchor, on_edge }
                     })
                     .collect()
             })
@@ -316,13 +373,18 @@ impl CensusTally {
                 .stored_points
                 .get(decision.segment)
                 .and_then(|s| s.get(f.index))
-                .copied()
-                .flatten()
-                .map(|a| a.at(time_s));
-            match found_place(&self.census, pose, taught, f.current) {
+                .copied();
+            let point = taught.and_then(|t| t.anchor).map(|a| a.at(time_s));
+            let counts = &mut self.census_counts;
+            match found_place(&self.census, pose, point, f.current) {
                 FoundPlace::OnTarget => {}
-                FoundPlace::OffTarget => self.census_counts.replay_off_target.add(hit.surface),
-                FoundPlace::Unchecked => self.census_counts.replay_unchecked.add(hit.surface),
+                FoundPlace::OffTarget => {
+                    counts.replay_off_target.add(hit.surface);
+                    if taught.is_some_and(|t| t.on_edge) {
+                        counts.replay_off_target_on_edge.add(hit.surface);
+                    }
+                }
+                FoundPlace::Unchecked => counts.replay_unchecked.add(hit.surface),
             }
         }
     }
@@ -373,11 +435,20 @@ pub fn census_md(c: &FeatureCensus) -> String {
         ),
         ("stored in the route", &c.teach_stored),
         (
+            "… of them on a depth edge where taught",
+            &c.teach_stored_on_edge,
+        ),
+        (
             "… of them off their point at the milestone (mistracked while teaching)",
             &c.teach_mistracked,
         ),
+        ("… … of those on a depth edge", &c.teach_mistracked_on_edge),
         ("found at replay segment starts", &c.replay_found),
         ("… of them off target", &c.replay_off_target),
+        (
+            "… … of those taught on a depth edge",
+            &c.replay_off_target_on_edge,
+        ),
         (
             "… of them taught on the sky (not checked)",
             &c.replay_unchecked,

@@ -372,7 +372,7 @@ pub fn run_trial_on(
     sim.set_teacher(teacher);
     let renderer = Renderer::with_gpu(gpu.clone(), scene, &camera_model)?;
     let census = Census::new(scene, &camera_model)?;
-    let mut tally = CensusTally::new(census);
+    let mut tally = CensusTally::new(census, spec.nav.teach.klt.window);
     let adapter = gpu.describe();
     let (shared, camera, _base, _clock) =
         seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));

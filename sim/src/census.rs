@@ -3,7 +3,8 @@
 //! surface it hits first. This is the ground truth behind a trial's *feature census* —
 //! what the tracked features lie on (ground, structure, vegetation, a moving occluder or
 //! sky) — and behind telling a feature found at its taught place from one matched onto
-//! something else.
+//! something else, and behind telling a tracking window on one surface from one that
+//! spans a depth edge ([`Census::spans_depth_edge`]).
 
 use qualnav::klt::Point;
 use qualnav_scenes::{Occluder, Scene, TextureName};
@@ -142,6 +143,12 @@ struct Object {
 /// Rays are followed this far, metres; beyond it is sky.
 const MAX_RANGE_M: f64 = 10_000.0;
 
+/// How far, as a fraction of the distance, a surface seen in a tracking window may lie
+/// off the plane of the surface under its centre before the window counts as spanning
+/// a depth edge ([`Census::spans_depth_edge`]). A plane seen at a grazing angle keeps
+/// every pixel on it; a leaf 2 m before a hedge 3 m away is 50 % off.
+pub const DEPTH_EDGE_STEP: f64 = 0.1;
+
 /// Ray casts against a scene seen through one camera.
 pub struct Census {
     camera: CameraModel,
@@ -216,6 +223,70 @@ impl Census {
     /// shows at simulated time `time_s` to the camera of a robot at `world_from_robot`.
     pub fn look(&self, world_from_robot: &RigidPose, time_s: f64, pixel: Point) -> Hit {
         let world_from_camera = self.world_from_camera(world_from_robot);
+        let origin = world_from_camera.translation_m;
+        let dir = self.ray(&world_from_camera, pixel);
+        let hit = self.cast(origin, dir, time_s);
+        Hit {
+            surface: hit.as_ref().map_or(Surface::Sky, |h| h.surface),
+            point_m: hit
+                .as_ref()
+                .map(|h| [0, 1, 2].map(|k| origin[k] + h.t * dir[k])),
+            flutter: hit.and_then(|h| h.flutter),
+        }
+    }
+
+    /// Whether the tracking window of side `2 half_px + 1` centred on `pixel` spans a
+    /// depth edge: one of its pixels shows the sky where the centre shows a surface (or
+    /// the reverse), or a surface more than [`DEPTH_EDGE_STEP`] nearer or farther than
+    /// the plane of the surface under the centre would be along that pixel's ray. Such a
+    /// window holds two surfaces that slide over one another as the camera moves (a
+    /// leaf's edge against what lies behind it, a post before a wall), so its corner is
+    /// no point of either, and a tracker that follows it correctly still drifts off the
+    /// point under its centre. A crease of one surface (a building's corner) bends the
+    /// plane too and is counted the same way when it bends it that much in the window.
+    pub fn spans_depth_edge(
+        &self,
+        world_from_robot: &RigidPose,
+        time_s: f64,
+        pixel: Point,
+        half_px: i32,
+    ) -> bool {
+        let world_from_camera = self.world_from_camera(world_from_robot);
+        let origin = world_from_camera.translation_m;
+        let centre_dir = self.ray(&world_from_camera, pixel);
+        let centre = self.cast(origin, centre_dir, time_s);
+        for dy in -half_px..=half_px {
+            for dx in -half_px..=half_px {
+                if dx == 0 && dy == 0 {
+                    continue;
+                }
+                let at = Point::new(pixel.x + dx as f32, pixel.y + dy as f32);
+                let dir = self.ray(&world_from_camera, at);
+                let hit = self.cast(origin, dir, time_s);
+                let on_centre_plane = match (&centre, hit) {
+                    (None, None) => true,
+                    (Some(c), Some(h)) => {
+                        // Where the ray meets the centre's plane n · (x - p) = 0.
+                        let p = [0, 1, 2].map(|k| origin[k] + c.t * centre_dir[k]);
+                        let along = dot(c.normal, dir);
+                        let t_plane = dot(c.normal, sub(p, origin)) / along;
+                        along.abs() > 1e-12
+                            && t_plane > 0.0
+                            && (h.t - t_plane).abs() <= DEPTH_EDGE_STEP * t_plane
+                    }
+                    _ => false,
+                };
+                if !on_centre_plane {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// The direction (world, not of unit length) of the ray through `pixel` of the
+    /// camera at `world_from_camera`.
+    fn ray(&self, world_from_camera: &Pose3, pixel: Point) -> [f64; 3] {
         let f = self.camera.focal_px();
         let [cx, cy] = self.camera.principal_point();
         // The renderer's image spans [0, width]: pixel i's centre is at i + 0.5.
@@ -223,8 +294,7 @@ impl Census {
         let yd = (f64::from(pixel.y) + 0.5 - cy) / f;
         let [xu, yu] = self.camera.undistort(xd, yd);
         let r = &world_from_camera.rotation;
-        let d = [0, 1, 2].map(|i| r[i][0] * xu + r[i][1] * yu + r[i][2]);
-        self.cast(world_from_camera.translation_m, d, time_s)
+        [0, 1, 2].map(|i| r[i][0] * xu + r[i][1] * yu + r[i][2])
     }
 
     /// Where `point_m` (world) appears in the frame of a robot at `world_from_robot`, in
@@ -237,12 +307,12 @@ impl Census {
         Some(Point::new((u - 0.5) as f32, (v - 0.5) as f32))
     }
 
-    /// The first surface along the ray `origin + t·dir`, t > 0.
-    fn cast(&self, origin: [f64; 3], dir: [f64; 3], time_s: f64) -> Hit {
-        let mut best = (MAX_RANGE_M, Surface::Sky);
-        let mut best_flutter = None;
+    /// The first surface along the ray `origin + t·dir`, t > 0; `None`: the sky.
+    fn cast(&self, origin: [f64; 3], dir: [f64; 3], time_s: f64) -> Option<RayHit> {
+        let mut best: Option<RayHit> = None;
+        let reach = |best: &Option<RayHit>| best.as_ref().map_or(MAX_RANGE_M, |b| b.t);
         for object in &self.objects {
-            if !ray_meets_box(origin, dir, object.min, object.max, best.0) {
+            if !ray_meets_box(origin, dir, object.min, object.max, reach(&best)) {
                 continue;
             }
             for (i, t) in object.triangles.iter().enumerate() {
@@ -257,10 +327,15 @@ impl Census {
                     None => origin,
                 };
                 if let Some(at) = ray_triangle(o, dir, t)
-                    && at < best.0
+                    && at < reach(&best)
                 {
-                    best = (at, object.surface);
-                    best_flutter = flutter;
+                    // A card's flutter shifts it without turning it: its normal stands.
+                    best = Some(RayHit {
+                        t: at,
+                        surface: object.surface,
+                        normal: triangle_normal(t),
+                        flutter,
+                    });
                 }
             }
         }
@@ -273,20 +348,36 @@ impl Census {
             let local_d = [c * dir[0] + s * dir[1], -s * dir[0] + c * dir[1], dir[2]];
             for t in triangles {
                 if let Some(at) = ray_triangle(local_o, local_d, t)
-                    && at < best.0
+                    && at < reach(&best)
                 {
-                    best = (at, Surface::Occluder);
-                    best_flutter = None;
+                    let [nx, ny, nz] = triangle_normal(t);
+                    best = Some(RayHit {
+                        t: at,
+                        surface: Surface::Occluder,
+                        normal: [c * nx - s * ny, s * nx + c * ny, nz],
+                        flutter: None,
+                    });
                 }
             }
         }
-        let (t, surface) = best;
-        Hit {
-            surface,
-            point_m: (surface != Surface::Sky).then(|| [0, 1, 2].map(|k| origin[k] + t * dir[k])),
-            flutter: best_flutter,
-        }
+        best
     }
+}
+
+/// The first surface a ray meets.
+struct RayHit {
+    /// The ray parameter (in units of the ray's direction vector).
+    t: f64,
+    surface: Surface,
+    /// The unit normal of the triangle hit, world.
+    normal: [f64; 3],
+    flutter: Option<Flutter>,
+}
+
+fn triangle_normal(t: &Triangle) -> [f64; 3] {
+    let n = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+    let len = dot(n, n).sqrt();
+    n.map(|c| c / len)
 }
 
 /// The ray parameter t > 0 where `origin + t·dir` crosses triangle `t` from its front

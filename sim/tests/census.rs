@@ -104,3 +104,39 @@ fn a_point_found_by_a_ray_projects_back_to_its_pixel() {
         );
     }
 }
+
+#[test]
+fn a_window_spans_a_depth_edge_only_where_surfaces_at_two_depths_meet_in_it() {
+    let (census, camera) = census();
+    let (w, h) = (camera.width as f32, camera.height as f32);
+    let robot = at_origin();
+    let spans = |x: f32, y: f32, t: f64| census.spans_depth_edge(&robot, t, Point::new(x, y), 3);
+    let surface = |x: f32, y: f32, t: f64| census.look(&robot, t, Point::new(x, y)).surface;
+    // Inside one surface: the wall face-on, the ground at a grazing angle.
+    assert!(!spans(w / 2.0, h / 2.0, 0.0));
+    assert!(!spans(w / 2.0, h - 10.0, 0.0));
+    // Sky all round: no surface to span.
+    assert!(!spans(w * 0.75, 4.0, 0.0));
+    // The wall's top edge against the sky, right of the hedge.
+    let top = (0..h as i32)
+        .map(|y| y as f32)
+        .find(|&y| surface(w * 0.75, y, 0.0) == Surface::Structure)
+        .expect("the wall's top is in view");
+    assert!(spans(w * 0.75, top, 0.0));
+    assert!(
+        !spans(w * 0.75, top + 8.0, 0.0),
+        "below the edge, the wall alone"
+    );
+    // The pedestrian 5 m ahead (t = 14 s) before the wall 10 m ahead: its side edge.
+    let side = (w as i32 / 2..w as i32)
+        .map(|x| x as f32)
+        .find(|&x| surface(x, h / 2.0, 14.0) != Surface::Occluder)
+        .expect("the pedestrian's side is in view");
+    assert_eq!(surface(side, h / 2.0, 14.0), Surface::Structure);
+    assert!(spans(side, h / 2.0, 14.0));
+    assert!(
+        spans(side - 2.0, h / 2.0, 14.0),
+        "the wall in the window's edge"
+    );
+    assert!(!spans(side - 8.0, h / 2.0, 14.0), "the pedestrian alone");
+}

@@ -75,6 +75,11 @@ fn a_stored_feature_carried_off_its_point_while_teaching_is_counted_mistracked()
         .expect("on the wall");
     let followed = census.project(&milestone, wall_point).expect("in view");
     assert!(followed.x < first.x - 2.0, "the point moved outward");
+    // On the wall's top edge, against the sky: a depth edge, left where taught.
+    let top = (0..h as i32)
+        .map(|y| Point::new(w / 2.0 - 40.0, y as f32))
+        .find(|&p| census.look(&start, 0.0, p).surface == Surface::Structure)
+        .expect("the wall's top is in view");
     let stored = |first: Point, milestone: Point| StoredFeature {
         patch: vec![0; 25 * 25],
         first,
@@ -100,10 +105,11 @@ fn a_stored_feature_carried_off_its_point_while_teaching_is_counted_mistracked()
                 stored(first, first),
                 // Taught on the sky above the wall: no point to check.
                 stored(Point::new(w / 2.0, 2.0), Point::new(w / 2.0, 2.0)),
+                stored(top, top),
             ],
         }],
     };
-    let mut tally = CensusTally::new(census);
+    let mut tally = CensusTally::new(census, 7);
     for (frame_index, pose) in [(0, start), (1, milestone)] {
         let step = TeachStep {
             frame_index,
@@ -118,12 +124,21 @@ fn a_stored_feature_carried_off_its_point_while_teaching_is_counted_mistracked()
     }
     tally.taught(&route);
     let c = tally.finish();
-    assert_eq!(c.teach_stored.total(), 3);
+    assert_eq!(c.teach_stored.total(), 4);
     assert_eq!(c.teach_stored.sky, 1);
     assert_eq!(c.teach_unchecked, 1);
-    assert_eq!(c.teach_mistracked.structure, 1);
-    assert_eq!(c.teach_mistracked.total(), 1);
-    assert_eq!(c.mistracked_text(), "1 of 2 (50 %)");
+    assert_eq!(
+        c.teach_stored_on_edge.total(),
+        1,
+        "the one on the wall's top"
+    );
+    assert_eq!(c.teach_mistracked.structure, 2);
+    assert_eq!(c.teach_mistracked.total(), 2);
+    assert_eq!(c.teach_mistracked_on_edge.structure, 1);
+    assert_eq!(
+        c.mistracked_text(),
+        "2 of 3 (67 %), 1 of them on a depth edge"
+    );
 }
 
 #[test]
@@ -157,7 +172,7 @@ fn a_dropped_feature_is_counted_with_its_reason_and_checked_where_last_tracked()
         ],
         _ => Vec::new(),
     };
-    let mut tally = CensusTally::new(census);
+    let mut tally = CensusTally::new(census, 7);
     for frame_index in 0..3 {
         let step = TeachStep {
             frame_index,
@@ -203,6 +218,12 @@ fn off_target_share_counts_only_the_checked_features() {
     c.replay_off_target.structure = 2;
     assert_eq!(c.replay_checked(), 8);
     assert_eq!(c.off_target_text(), "2 of 8 (25 %)");
+    c.replay_off_target_on_edge.structure = 1;
+    assert_eq!(
+        c.off_target_text(),
+        "2 of 8 (25 %), 1 of them taught on a depth edge"
+    );
+    c.replay_off_target_on_edge.structure = 0;
     c.replay_unchecked.structure = 8;
     assert_eq!(c.off_target_text(), "—");
 }

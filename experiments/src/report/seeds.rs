@@ -25,7 +25,7 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
          the seed is the only thing that changes). Errors m: median / 90th percentile (nearest rank) over the \
          finished runs. Census over all seeds: where the stored features lay, the share of them (taught on a \
          surface, not the sky) mistracked while teaching, and the share of those found at replay segment starts \
-         that were off target. Per seed: outcome, segments reached, max / final error m.\n\n\
+         that were off target (with the share of those on a depth edge where taught, when any were). Per seed: outcome, segments reached, max / final error m.\n\n\
          | trial | paper: outcome | finished | max error | final error | stored on | mistracked while teaching | off target | per seed |\n\
          |---|---|---|---|---|---|---|---|---|\n",
     );
@@ -44,16 +44,19 @@ pub fn seeds_md(groups: &[SeedRuns]) -> String {
         let max_error = spread(finished.iter().map(|r| r.metrics.max_error_m).collect());
         let final_error = spread(finished.iter().map(|r| r.metrics.final_error_m).collect());
         let (mut stored, mut teach_checked, mut mistracked) = (SurfaceCounts::default(), 0, 0);
-        let (mut checked, mut off) = (0, 0);
+        let (mut checked, mut off, mut mistracked_on_edge, mut off_on_edge) = (0, 0, 0, 0);
         for r in &ran {
-            stored.merge(&r.census.teach_stored);
-            teach_checked += r.census.teach_checked();
-            mistracked += r.census.teach_mistracked.total();
-            checked += r.census.replay_checked();
-            off += r.census.replay_off_target.total();
+            let c = &r.census;
+            stored.merge(&c.teach_stored);
+            teach_checked += c.teach_checked();
+            mistracked += c.teach_mistracked.total();
+            mistracked_on_edge += c.teach_mistracked_on_edge.total();
+            checked += c.replay_checked();
+            off += c.replay_off_target.total();
+            off_on_edge += c.replay_off_target_on_edge.total();
         }
-        let mistracked = share_of_text(mistracked, teach_checked);
-        let off_target = share_of_text(off, checked);
+        let mistracked = share_with_edges(mistracked, teach_checked, mistracked_on_edge);
+        let off_target = share_with_edges(off, checked, off_on_edge);
         let per_seed: Vec<String> = g
             .runs
             .iter()
@@ -97,4 +100,18 @@ pub(crate) fn median_and_p90(mut values: Vec<f64>) -> Option<(f64, f64)> {
     };
     let rank = (0.9 * n as f64).ceil() as usize;
     Some((median, values[rank.clamp(1, n) - 1]))
+}
+
+/// "13 % of 141, 61 % of them on a depth edge": `part` of `whole`, and the share of
+/// `part` whose window spanned a depth edge where taught (when any did).
+fn share_with_edges(part: usize, whole: usize, on_edge: usize) -> String {
+    let share = share_of_text(part, whole);
+    if on_edge == 0 || part == 0 {
+        share
+    } else {
+        format!(
+            "{share}, {:.0} % of them on a depth edge",
+            100.0 * on_edge as f64 / part as f64
+        )
+    }
 }

@@ -258,7 +258,11 @@ pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
          off target in the same way — the tracker carried them onto something else during their \
          segment, so the route stores a wrong correspondence. Dropped while teaching: selected \
          features the tracker lost before the milestone (already off target: farther than that \
-         from their point where last tracked). Features taught on the sky have no 3D point and \
+         from their point where last tracked). On a depth edge: the feature's tracking window \
+         spanned two surfaces at different depths where it was taught (a leaf against what lies \
+         behind it), so its corner is no point of either and drifts off its point with the \
+         parallax even when tracked well; the other off-target features were carried off a point \
+         of one surface. Features taught on the sky have no 3D point and \
          are not checked. Dropped while teaching: {}. Mistracked while teaching: {}; off target \
          at replay segment starts: {}.\n\n{}",
         crate::census::OFF_TARGET_PX,
