@@ -138,6 +138,8 @@ struct Object {
     triangles: Vec<Triangle>,
     /// Per triangle, its flutter in the wind; empty where nothing of the object moves.
     flutter: Vec<Option<Flutter>>,
+    /// Per triangle, a sphere (centre, radius) that holds it wherever it flutters.
+    spheres: Vec<([f64; 3], f64)>,
 }
 
 /// Rays are followed this far, metres; beyond it is sky.
@@ -189,12 +191,30 @@ impl Census {
                 if flutter.iter().all(Option::is_none) {
                     flutter.clear();
                 }
+                let spheres = triangles
+                    .iter()
+                    .enumerate()
+                    .map(|(i, t)| {
+                        let centre = [0, 1, 2].map(|k| (t[0][k] + t[1][k] + t[2][k]) / 3.0);
+                        let reach = flutter
+                            .get(i)
+                            .copied()
+                            .flatten()
+                            .map_or(0.0, |f| dot(f.amplitude_m, f.amplitude_m).sqrt());
+                        let radius = t
+                            .iter()
+                            .map(|v| dot(sub(*v, centre), sub(*v, centre)).sqrt())
+                            .fold(0.0, f64::max);
+                        (centre, radius + reach)
+                    })
+                    .collect();
                 Object {
                     surface: span.surface,
                     min,
                     max,
                     triangles,
                     flutter,
+                    spheres,
                 }
             })
             .collect();
@@ -225,7 +245,7 @@ impl Census {
         let world_from_camera = self.world_from_camera(world_from_robot);
         let origin = world_from_camera.translation_m;
         let dir = self.ray(&world_from_camera, pixel);
-        let hit = self.cast(origin, dir, time_s);
+        let hit = self.cast(origin, dir, time_s, None);
         Hit {
             surface: hit.as_ref().map_or(Surface::Sky, |h| h.surface),
             point_m: hit
@@ -254,7 +274,18 @@ impl Census {
         let world_from_camera = self.world_from_camera(world_from_robot);
         let origin = world_from_camera.translation_m;
         let centre_dir = self.ray(&world_from_camera, pixel);
-        let centre = self.cast(origin, centre_dir, time_s);
+        let centre = self.cast(origin, centre_dir, time_s, None);
+        // The window's rays all leave the camera within a narrow cone: only the triangles
+        // whose bounding spheres meet it can be hit, so each ray is tried against those
+        // alone (a world's ground alone can hold thousands).
+        let corners = [(-1, -1), (1, -1), (-1, 1), (1, 1)].map(|(sx, sy)| {
+            let at = Point::new(
+                pixel.x + (sx * half_px) as f32,
+                pixel.y + (sy * half_px) as f32,
+            );
+            self.ray(&world_from_camera, at)
+        });
+        let candidates = self.candidates_in_cone(origin, centre_dir, &corners);
         for dy in -half_px..=half_px {
             for dx in -half_px..=half_px {
                 if dx == 0 && dy == 0 {
@@ -262,7 +293,7 @@ impl Census {
                 }
                 let at = Point::new(pixel.x + dx as f32, pixel.y + dy as f32);
                 let dir = self.ray(&world_from_camera, at);
-                let hit = self.cast(origin, dir, time_s);
+                let hit = self.cast(origin, dir, time_s, Some(&candidates));
                 let on_centre_plane = match (&centre, hit) {
                     (None, None) => true,
                     (Some(c), Some(h)) => {
@@ -307,38 +338,59 @@ impl Census {
         Some(Point::new((u - 0.5) as f32, (v - 0.5) as f32))
     }
 
-    /// The first surface along the ray `origin + t·dir`, t > 0; `None`: the sky.
-    fn cast(&self, origin: [f64; 3], dir: [f64; 3], time_s: f64) -> Option<RayHit> {
-        let mut best: Option<RayHit> = None;
-        let reach = |best: &Option<RayHit>| best.as_ref().map_or(MAX_RANGE_M, |b| b.t);
-        for object in &self.objects {
-            if !ray_meets_box(origin, dir, object.min, object.max, reach(&best)) {
+    /// The static objects, and of each the triangles, whose bounding spheres meet the
+    /// cone from `origin` around `axis` that holds the rays `edges`: all a ray inside the
+    /// cone can hit, in the order a cast among all of them tries them.
+    fn candidates_in_cone(
+        &self,
+        origin: [f64; 3],
+        axis: [f64; 3],
+        edges: &[[f64; 3]],
+    ) -> Vec<(usize, Vec<usize>)> {
+        let cone = Cone::new(origin, axis, edges);
+        let mut candidates = Vec::new();
+        for (i, object) in self.objects.iter().enumerate() {
+            let centre = [0, 1, 2].map(|k| (object.min[k] + object.max[k]) / 2.0);
+            let radius = dot(sub(object.max, centre), sub(object.max, centre)).sqrt();
+            if !cone.meets(centre, radius) {
                 continue;
             }
-            for (i, t) in object.triangles.iter().enumerate() {
-                // A fluttering card, shifted by d, meets the ray where the card at rest
-                // meets the ray shifted by -d.
-                let flutter = object.flutter.get(i).copied().flatten();
-                let o = match flutter {
-                    Some(f) => {
-                        let d = f.offset_m(time_s);
-                        [0, 1, 2].map(|k| origin[k] - d[k])
-                    }
-                    None => origin,
-                };
-                if let Some(at) = ray_triangle(o, dir, t)
-                    && at < reach(&best)
-                {
-                    // A card's flutter shifts it without turning it: its normal stands.
-                    best = Some(RayHit {
-                        t: at,
-                        surface: object.surface,
-                        normal: triangle_normal(t),
-                        flutter,
-                    });
+            let triangles: Vec<usize> = (object.spheres.iter().enumerate())
+                .filter(|(_, (c, r))| cone.meets(*c, *r))
+                .map(|(t, _)| t)
+                .collect();
+            if !triangles.is_empty() {
+                candidates.push((i, triangles));
+            }
+        }
+        candidates
+    }
+
+    /// The first surface along the ray `origin + t·dir`, t > 0; `None`: the sky. Only
+    /// the static triangles `among` are tried, when given (see `candidates_in_cone`).
+    fn cast(
+        &self,
+        origin: [f64; 3],
+        dir: [f64; 3],
+        time_s: f64,
+        among: Option<&[(usize, Vec<usize>)]>,
+    ) -> Option<RayHit> {
+        let mut best: Option<RayHit> = None;
+        let ray = (origin, dir, time_s);
+        match among {
+            Some(among) => {
+                for (i, triangles) in among {
+                    let object = &self.objects[*i];
+                    hit_object(object, triangles.iter().copied(), ray, &mut best);
+                }
+            }
+            None => {
+                for object in &self.objects {
+                    hit_object(object, 0..object.triangles.len(), ray, &mut best);
                 }
             }
         }
+        let reach = |best: &Option<RayHit>| best.as_ref().map_or(MAX_RANGE_M, |b| b.t);
         for (occluder, triangles) in &self.occluders {
             // Into the occluder's frame: bottom-face centre at the origin, x along travel.
             let pose = occluder.pose_at(time_s);
@@ -372,6 +424,87 @@ struct RayHit {
     /// The unit normal of the triangle hit, world.
     normal: [f64; 3],
     flutter: Option<Flutter>,
+}
+
+/// Makes `best` the nearer of itself and the first front among `triangles` of `object`
+/// along the ray `origin + t·dir` at `time_s`.
+fn hit_object(
+    object: &Object,
+    triangles: impl Iterator<Item = usize>,
+    (origin, dir, time_s): ([f64; 3], [f64; 3], f64),
+    best: &mut Option<RayHit>,
+) {
+    let reach = |best: &Option<RayHit>| best.as_ref().map_or(MAX_RANGE_M, |b| b.t);
+    if !ray_meets_box(origin, dir, object.min, object.max, reach(best)) {
+        return;
+    }
+    for i in triangles {
+        let t = &object.triangles[i];
+        // A fluttering card, shifted by d, meets the ray where the card at rest meets
+        // the ray shifted by -d.
+        let flutter = object.flutter.get(i).copied().flatten();
+        let o = match flutter {
+            Some(f) => {
+                let d = f.offset_m(time_s);
+                [0, 1, 2].map(|k| origin[k] - d[k])
+            }
+            None => origin,
+        };
+        if let Some(at) = ray_triangle(o, dir, t)
+            && at < reach(best)
+        {
+            // A card's flutter shifts it without turning it: its normal stands.
+            *best = Some(RayHit {
+                t: at,
+                surface: object.surface,
+                normal: triangle_normal(t),
+                flutter,
+            });
+        }
+    }
+}
+
+/// A cone of rays from one point (a tracking window's rays from the camera).
+struct Cone {
+    apex: [f64; 3],
+    /// Unit axis.
+    axis: [f64; 3],
+    cos: f64,
+    sin: f64,
+}
+
+impl Cone {
+    /// The cone around `axis` that holds the rays `edges` (with a margin for the
+    /// lens, which bends the rays between a window's corners a little).
+    fn new(apex: [f64; 3], axis: [f64; 3], edges: &[[f64; 3]]) -> Cone {
+        let unit = |v: [f64; 3]| {
+            let n = dot(v, v).sqrt();
+            v.map(|c| c / n)
+        };
+        let axis = unit(axis);
+        let half_angle = edges
+            .iter()
+            .map(|&e| dot(axis, unit(e)).clamp(-1.0, 1.0).acos())
+            .fold(0.0f64, f64::max)
+            * 1.05
+            + 1e-6;
+        Cone {
+            apex,
+            axis,
+            cos: half_angle.cos(),
+            sin: half_angle.sin(),
+        }
+    }
+
+    /// Whether the sphere meets the cone. `d⊥ cos θ − a sin θ` (a along the axis, d⊥
+    /// off it) is the distance from the centre to the cone's side where the nearest
+    /// point lies on it, and less than the distance to the apex elsewhere: conservative.
+    fn meets(&self, centre: [f64; 3], radius: f64) -> bool {
+        let v = sub(centre, self.apex);
+        let along = dot(v, self.axis);
+        let off = (dot(v, v) - along * along).max(0.0).sqrt();
+        off * self.cos - along * self.sin <= radius + 1e-9
+    }
 }
 
 fn triangle_normal(t: &Triangle) -> [f64; 3] {
@@ -437,35 +570,4 @@ fn ray_meets_box(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_ray_hits_a_triangle_from_its_front_only_and_misses_beside_it() {
-        // Wound counter-clockwise seen from +x: its front faces +x.
-        let tri = [[0.0, -1.0, -1.0], [0.0, 1.0, -1.0], [0.0, 0.0, 1.0]];
-        assert_eq!(
-            ray_triangle([3.0, 0.0, 0.0], [-1.0, 0.0, 0.0], &tri),
-            Some(3.0)
-        );
-        assert_eq!(ray_triangle([-2.0, 0.0, 0.0], [1.0, 0.0, 0.0], &tri), None);
-        // Beside it, and behind the ray's origin.
-        assert_eq!(ray_triangle([3.0, 0.0, 1.5], [-1.0, 0.0, 0.0], &tri), None);
-        assert_eq!(ray_triangle([-2.0, 0.0, 0.0], [-1.0, 0.0, 0.0], &tri), None);
-    }
-
-    #[test]
-    fn the_box_test_rejects_boxes_behind_beside_and_beyond_reach() {
-        let (min, max) = ([1.0, -1.0, -1.0], [2.0, 1.0, 1.0]);
-        assert!(ray_meets_box([0.0; 3], [1.0, 0.0, 0.0], min, max, 10.0));
-        assert!(!ray_meets_box([0.0; 3], [-1.0, 0.0, 0.0], min, max, 10.0));
-        assert!(!ray_meets_box(
-            [0.0, 3.0, 0.0],
-            [1.0, 0.0, 0.0],
-            min,
-            max,
-            10.0
-        ));
-        assert!(!ray_meets_box([0.0; 3], [1.0, 0.0, 0.0], min, max, 0.5));
-    }
-}
+mod tests;
