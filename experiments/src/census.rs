@@ -367,25 +367,37 @@ impl CensusTally {
             return;
         }
         for f in &decision.features {
-            let hit = self.census.look(pose, time_s, f.current);
-            self.census_counts.replay_found.add(hit.surface);
-            let taught = self
-                .stored_points
-                .get(decision.segment)
-                .and_then(|s| s.get(f.index))
-                .copied();
-            let point = taught.and_then(|t| t.anchor).map(|a| a.at(time_s));
-            let counts = &mut self.census_counts;
-            match found_place(&self.census, pose, point, f.current) {
-                FoundPlace::OnTarget => {}
-                FoundPlace::OffTarget => {
-                    counts.replay_off_target.add(hit.surface);
-                    if taught.is_some_and(|t| t.on_edge) {
-                        counts.replay_off_target_on_edge.add(hit.surface);
-                    }
+            self.found(pose, time_s, (decision.segment, f.index), f.current);
+        }
+    }
+
+    /// Stored feature `index` of `segment` found at `at` by the robot at `pose` at
+    /// `time_s` (a replay segment start).
+    fn found(
+        &mut self,
+        pose: &RigidPose,
+        time_s: f64,
+        (segment, index): (usize, usize),
+        at: Point,
+    ) {
+        let hit = self.census.look(pose, time_s, at);
+        self.census_counts.replay_found.add(hit.surface);
+        let taught = self
+            .stored_points
+            .get(segment)
+            .and_then(|s| s.get(index))
+            .copied();
+        let point = taught.and_then(|t| t.anchor).map(|a| a.at(time_s));
+        let counts = &mut self.census_counts;
+        match found_place(&self.census, pose, point, at) {
+            FoundPlace::OnTarget => {}
+            FoundPlace::OffTarget => {
+                counts.replay_off_target.add(hit.surface);
+                if taught.is_some_and(|t| t.on_edge) {
+                    counts.replay_off_target_on_edge.add(hit.surface);
                 }
-                FoundPlace::Unchecked => counts.replay_unchecked.add(hit.surface),
             }
+            FoundPlace::Unchecked => counts.replay_unchecked.add(hit.surface),
         }
     }
 

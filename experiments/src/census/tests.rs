@@ -123,7 +123,18 @@ fn a_stored_feature_carried_off_its_point_while_teaching_is_counted_mistracked()
         tally.teach_frame(&pose, frame_index as f64, &step);
     }
     tally.taught(&route);
+    // Found again from the milestone pose: the followed one where its point is, the one
+    // on the wall's top where it was taught (off target, and taught on a depth edge).
+    tally.found(&milestone, 1.0, (0, 0), followed);
+    tally.found(&milestone, 1.0, (0, 3), top);
     let c = tally.finish();
+    assert_eq!(c.replay_found.total(), 2);
+    assert_eq!(c.replay_off_target.total(), 1);
+    assert_eq!(c.replay_off_target_on_edge.total(), 1);
+    assert_eq!(
+        c.off_target_text(),
+        "1 of 2 (50 %), 1 of them taught on a depth edge"
+    );
     assert_eq!(c.teach_stored.total(), 4);
     assert_eq!(c.teach_stored.sky, 1);
     assert_eq!(c.teach_unchecked, 1);
