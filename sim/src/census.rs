@@ -13,7 +13,7 @@ use crate::camera::{CameraModel, Pose3};
 use crate::physics::RigidPose;
 use crate::render::RenderError;
 use crate::render::geometry;
-use crate::render::math::{cross, dot, sub};
+use crate::render::math::{cross, dot, norm, normalize, sub};
 
 /// The kind of surface a pixel shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -138,6 +138,8 @@ struct Object {
     triangles: Vec<Triangle>,
     /// Per triangle, its flutter in the wind; empty where nothing of the object moves.
     flutter: Vec<Option<Flutter>>,
+    /// A sphere (centre, radius) that holds the bounding box.
+    bound: ([f64; 3], f64),
     /// Per triangle, a sphere (centre, radius) that holds it wherever it flutters.
     spheres: Vec<([f64; 3], f64)>,
 }
@@ -200,18 +202,17 @@ impl Census {
                             .get(i)
                             .copied()
                             .flatten()
-                            .map_or(0.0, |f| dot(f.amplitude_m, f.amplitude_m).sqrt());
-                        let radius = t
-                            .iter()
-                            .map(|v| dot(sub(*v, centre), sub(*v, centre)).sqrt())
-                            .fold(0.0, f64::max);
+                            .map_or(0.0, |f| norm(f.amplitude_m));
+                        let radius = t.iter().map(|v| norm(sub(*v, centre))).fold(0.0, f64::max);
                         (centre, radius + reach)
                     })
                     .collect();
+                let centre = [0, 1, 2].map(|k| (min[k] + max[k]) / 2.0);
                 Object {
                     surface: span.surface,
                     min,
                     max,
+                    bound: (centre, norm(sub(max, centre))),
                     triangles,
                     flutter,
                     spheres,
@@ -286,6 +287,11 @@ impl Census {
             self.ray(&world_from_camera, at)
         });
         let candidates = self.candidates_in_cone(origin, centre_dir, &corners);
+        // The centre's plane n · (x - p) = 0, as n and n · (p - origin).
+        let plane = centre.as_ref().map(|c| {
+            let p = [0, 1, 2].map(|k| origin[k] + c.t * centre_dir[k]);
+            (c.normal, dot(c.normal, sub(p, origin)))
+        });
         for dy in -half_px..=half_px {
             for dx in -half_px..=half_px {
                 if dx == 0 && dy == 0 {
@@ -294,13 +300,12 @@ impl Census {
                 let at = Point::new(pixel.x + dx as f32, pixel.y + dy as f32);
                 let dir = self.ray(&world_from_camera, at);
                 let hit = self.cast(origin, dir, time_s, Some(&candidates));
-                let on_centre_plane = match (&centre, hit) {
+                let on_centre_plane = match (plane, hit) {
                     (None, None) => true,
-                    (Some(c), Some(h)) => {
-                        // Where the ray meets the centre's plane n · (x - p) = 0.
-                        let p = [0, 1, 2].map(|k| origin[k] + c.t * centre_dir[k]);
-                        let along = dot(c.normal, dir);
-                        let t_plane = dot(c.normal, sub(p, origin)) / along;
+                    (Some((normal, offset)), Some(h)) => {
+                        // Where the ray meets the centre's plane.
+                        let along = dot(normal, dir);
+                        let t_plane = offset / along;
                         along.abs() > 1e-12
                             && t_plane > 0.0
                             && (h.t - t_plane).abs() <= DEPTH_EDGE_STEP * t_plane
@@ -350,8 +355,7 @@ impl Census {
         let cone = Cone::new(origin, axis, edges);
         let mut candidates = Vec::new();
         for (i, object) in self.objects.iter().enumerate() {
-            let centre = [0, 1, 2].map(|k| (object.min[k] + object.max[k]) / 2.0);
-            let radius = dot(sub(object.max, centre), sub(object.max, centre)).sqrt();
+            let (centre, radius) = object.bound;
             if !cone.meets(centre, radius) {
                 continue;
             }
@@ -477,14 +481,10 @@ impl Cone {
     /// The cone around `axis` that holds the rays `edges` (with a margin for the
     /// lens, which bends the rays between a window's corners a little).
     fn new(apex: [f64; 3], axis: [f64; 3], edges: &[[f64; 3]]) -> Cone {
-        let unit = |v: [f64; 3]| {
-            let n = dot(v, v).sqrt();
-            v.map(|c| c / n)
-        };
-        let axis = unit(axis);
+        let axis = normalize(axis);
         let half_angle = edges
             .iter()
-            .map(|&e| dot(axis, unit(e)).clamp(-1.0, 1.0).acos())
+            .map(|&e| dot(axis, normalize(e)).clamp(-1.0, 1.0).acos())
             .fold(0.0f64, f64::max)
             * 1.05
             + 1e-6;
@@ -508,9 +508,7 @@ impl Cone {
 }
 
 fn triangle_normal(t: &Triangle) -> [f64; 3] {
-    let n = cross(sub(t[1], t[0]), sub(t[2], t[0]));
-    let len = dot(n, n).sqrt();
-    n.map(|c| c / len)
+    normalize(cross(sub(t[1], t[0]), sub(t[2], t[0])))
 }
 
 /// The ray parameter t > 0 where `origin + t·dir` crosses triangle `t` from its front
