@@ -107,7 +107,8 @@ fn a_planned_sweep_runs_in_shards_and_matches_a_local_run() {
     assert_eq!(
         rows[0],
         "index,cell,replay.start_offset.lateral_m,seed,outcome,segments_reached,segments,stops,max_error_m,final_error_m,mean_error_m,progress,\
-         selected,dropped,stored,teach_checked,mistracked,replay_checked,off_target"
+         selected,dropped,stored,teach_checked,mistracked,replay_checked,off_target,\
+         stored_on_edge,mistracked_on_edge,off_target_on_edge"
     );
     assert!(rows[1].starts_with("0,0,0,3,"), "{}", rows[1]);
     assert!(rows[4].starts_with("3,1,0.1,4,"), "{}", rows[4]);
@@ -126,9 +127,12 @@ fn a_planned_sweep_runs_in_shards_and_matches_a_local_run() {
             mistracked,
             replay_checked,
             off,
+            stored_on_edge,
+            mistracked_on_edge,
+            off_on_edge,
         ] = n[..]
         else {
-            panic!("seven census counts: {row}")
+            panic!("ten census counts: {row}")
         };
         assert!(selected > 0 && stored > 0, "{row}");
         assert!(dropped + stored <= selected, "{row}");
@@ -137,6 +141,9 @@ fn a_planned_sweep_runs_in_shards_and_matches_a_local_run() {
             "{row}"
         );
         assert!(off <= replay_checked, "{row}");
+        assert!(stored_on_edge <= stored, "{row}");
+        assert!(mistracked_on_edge <= mistracked, "{row}");
+        assert!(off_on_edge <= off, "{row}");
     }
     let summary = std::fs::read_to_string(shards.join("summary.md")).unwrap();
     assert!(

@@ -212,6 +212,20 @@ pub fn share_of_text(part: usize, whole: usize) -> String {
     format!("{:.0} % of {whole}", 100.0 * part as f64 / whole as f64)
 }
 
+/// "13 % of 141, 61 % of them on a depth edge": `part` of `whole`, and the share of
+/// `part` whose window spanned a depth edge where taught (when any did).
+pub(crate) fn share_with_edges(part: usize, whole: usize, on_edge: usize) -> String {
+    let share = share_of_text(part, whole);
+    if on_edge == 0 || part == 0 {
+        share
+    } else {
+        format!(
+            "{share}, {:.0} % of them on a depth edge",
+            100.0 * on_edge as f64 / part as f64
+        )
+    }
+}
+
 /// `count` followed by how many of them were on a depth edge, when any were.
 fn with_edges(count: String, on_edge: usize, what: &str) -> String {
     if on_edge == 0 {

@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use crate::census::{SurfaceCounts, share_of_text};
+use crate::census::{SurfaceCounts, share_with_edges};
 use crate::runner::{Outcome, TrialResult};
 
 /// One trial run with several sensor-noise seeds (`qualnav batch --seeds N`).
@@ -100,18 +100,4 @@ pub(crate) fn median_and_p90(mut values: Vec<f64>) -> Option<(f64, f64)> {
     };
     let rank = (0.9 * n as f64).ceil() as usize;
     Some((median, values[rank.clamp(1, n) - 1]))
-}
-
-/// "13 % of 141, 61 % of them on a depth edge": `part` of `whole`, and the share of
-/// `part` whose window spanned a depth edge where taught (when any did).
-fn share_with_edges(part: usize, whole: usize, on_edge: usize) -> String {
-    let share = share_of_text(part, whole);
-    if on_edge == 0 || part == 0 {
-        share
-    } else {
-        format!(
-            "{share}, {:.0} % of them on a depth edge",
-            100.0 * on_edge as f64 / part as f64
-        )
-    }
 }

@@ -10,12 +10,12 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::plan::{Plan, PlannedRun, setting_label};
-use super::store::{RunCensus, RunRecord, RunState};
+use super::store::{EdgeCounts, RunCensus, RunRecord, RunState};
 use super::{SweepError, store};
-use crate::census::share_of_text;
-use crate::charts::sweep::{
-    CellPoint, Z_95, error_distribution_chart, success_heatmap, success_rate_chart, wilson_interval,
-};
+use crate::census::{share_of_text, share_with_edges};
+use crate::charts::sweep::{Z_95, wilson_interval};
+
+mod plots;
 
 /// The plan and where each of its runs stands.
 pub struct Collected {
@@ -68,7 +68,8 @@ impl Collected {
 
 /// `runs.csv`: index, cell, every swept field, seed, outcome, segments reached,
 /// segments, stops, max/final/mean error, progress, the census counts
-/// ([`RunCensus::COLUMNS`]), wall time. Runs that failed have
+/// ([`RunCensus::COLUMNS`], then [`EdgeCounts::COLUMNS`]: empty for results of builds
+/// without them), wall time. Runs that failed have
 /// outcome `error` and empty numbers; runs not run yet have no row.
 pub fn runs_csv(c: &Collected) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
@@ -92,6 +93,7 @@ pub fn runs_csv(c: &Collected) -> String {
         "progress",
     ]);
     header.extend(RunCensus::COLUMNS);
+    header.extend(EdgeCounts::COLUMNS);
     header.push("wall_s");
     w.write_record(&header).expect("writing to memory");
     for (run, state) in c.plan.runs.iter().zip(&c.states) {
@@ -113,6 +115,10 @@ pub fn runs_csv(c: &Collected) -> String {
                 match &r.census {
                     Some(c) => row.extend(c.values().map(|n| n.to_string())),
                     None => row.resize(row.len() + RunCensus::COLUMNS.len(), String::new()),
+                }
+                match r.census.as_ref().and_then(|c| c.on_edge) {
+                    Some(e) => row.extend(e.values().map(|n| n.to_string())),
+                    None => row.resize(row.len() + EdgeCounts::COLUMNS.len(), String::new()),
                 }
                 row.push(format!("{:.1}", r.wall_s));
             }
@@ -348,7 +354,8 @@ pub fn summary_md(c: &Collected, dir: &Path, plots: &[(String, PathBuf)]) -> Str
          The census columns pool the cell's runs (a trial's `summary.md` explains them): features stored per taught \
          segment; of the selected features, those the tracker lost before their milestone; of the stored ones taught \
          on a surface, those whose milestone position is more than 3 px off their taught point; of those found at \
-         replay segment starts, those found off target."
+         replay segment starts, those found off target; and of each, the share taught on a depth edge (a tracking \
+         window spanning two surfaces, whose corner slides with the parallax: not a look-alike mistrack)."
     );
     if !plots.is_empty() {
         let _ = writeln!(s, "\n## Plots\n");
@@ -373,8 +380,8 @@ pub fn summary_md(c: &Collected, dir: &Path, plots: &[(String, PathBuf)]) -> Str
     s
 }
 
-/// A cell's census columns: stored per segment, dropped, mistracked, off target ("—"
-/// where a run's result has no census).
+/// A cell's census columns: stored per segment, dropped, mistracked, off target (the
+/// last two with their depth-edge shares; "—" where a run's result has no census).
 fn census_cells(records: &[&RunRecord]) -> [String; 4] {
     let Some(censuses) = records
         .iter()
@@ -392,9 +399,41 @@ fn census_cells(records: &[&RunRecord]) -> [String; 4] {
             format!("{:.1}", sum(|c| c.stored) as f64 / segments as f64)
         },
         share_of_text(sum(|c| c.dropped), sum(|c| c.selected)),
-        share_of_text(sum(|c| c.mistracked), sum(|c| c.teach_checked)),
-        share_of_text(sum(|c| c.off_target), sum(|c| c.replay_checked)),
+        edge_share(
+            &censuses,
+            |c| c.mistracked,
+            |c| c.teach_checked,
+            |e| e.mistracked,
+        ),
+        edge_share(
+            &censuses,
+            |c| c.off_target,
+            |c| c.replay_checked,
+            |e| e.off_target,
+        ),
     ]
+}
+
+/// `part` of `whole` pooled over `censuses`, with the share of `part` on a depth edge
+/// when every run counted edges (a cell mixing older results shows the share alone).
+fn edge_share(
+    censuses: &[&RunCensus],
+    part: fn(&RunCensus) -> usize,
+    whole: fn(&RunCensus) -> usize,
+    on_edge: fn(&EdgeCounts) -> usize,
+) -> String {
+    let (p, w) = (
+        censuses.iter().map(|c| part(c)).sum(),
+        censuses.iter().map(|c| whole(c)).sum(),
+    );
+    let edges: Option<usize> = censuses
+        .iter()
+        .map(|c| c.on_edge.as_ref().map(on_edge))
+        .sum();
+    match edges {
+        Some(e) => share_with_edges(p, w, e),
+        None => share_of_text(p, w),
+    }
 }
 
 /// The commands that run the failed and missing runs: one machine, and a Slurm array.
@@ -428,134 +467,12 @@ pub fn rerun_commands(c: &Collected, dir: &Path) -> String {
     )
 }
 
-/// A file name part from an axis name.
-fn slug(name: &str) -> String {
-    name.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '-'
-            }
-        })
-        .collect()
-}
-
-/// Draws the plots into `dir`; returns (title, file name) of each.
-fn write_plots(c: &Collected, dir: &Path) -> Result<Vec<(String, PathBuf)>, SweepError> {
-    let p = &c.plan;
-    let cells = cell_stats(c);
-    let mut out = Vec::new();
-    let mut save =
-        |title: String, name: String, image: image::RgbImage| -> Result<(), SweepError> {
-            let file = PathBuf::from(name);
-            crate::report::write_png(&dir.join(&file), &image)?;
-            out.push((title, file));
-            Ok(())
-        };
-    let pooled = |axis: usize, point: usize| -> (usize, usize) {
-        cells
-            .iter()
-            .filter(|s| s.run.point[axis] == point)
-            .fold((0, 0), |(k, n), s| (k + s.finished(), n + s.records.len()))
-    };
-    for (a, axis) in p.axes.iter().enumerate() {
-        let points: Vec<CellPoint> = axis
-            .labels
-            .iter()
-            .enumerate()
-            .map(|(i, label)| {
-                let (finished, runs) = pooled(a, i);
-                CellPoint {
-                    label: label.clone(),
-                    x: axis.x[i],
-                    finished,
-                    runs,
-                }
-            })
-            .collect();
-        let others = if p.axes.len() > 1 {
-            " (pooled over the other axes)"
-        } else {
-            ""
-        };
-        let title = format!("Success rate against {}{others}", axis.name);
-        let image = success_rate_chart(&title, &axis.fields.join(" + "), &points)?;
-        save(title, format!("success-{}.png", slug(&axis.name)), image)?;
-    }
-    if let [x, y, ..] = p.axes.as_slice() {
-        let rates: Vec<Vec<Option<(usize, usize)>>> = (0..y.labels.len())
-            .map(|j| {
-                (0..x.labels.len())
-                    .map(|i| {
-                        let (k, n) = cells
-                            .iter()
-                            .filter(|s| s.run.point[0] == i && s.run.point[1] == j)
-                            .fold((0, 0), |(k, n), s| (k + s.finished(), n + s.records.len()));
-                        (n > 0).then_some((k, n))
-                    })
-                    .collect()
-            })
-            .collect();
-        let title = format!("Success rate over {} and {}", x.name, y.name);
-        let image = success_heatmap(
-            &title,
-            &x.fields.join(" + "),
-            &x.labels,
-            &y.fields.join(" + "),
-            &y.labels,
-            &rates,
-        )?;
-        save(
-            title,
-            format!("success-{}-{}.png", slug(&x.name), slug(&y.name)),
-            image,
-        )?;
-    }
-    let label = |s: &CellStats| {
-        p.axes
-            .iter()
-            .zip(&s.run.point)
-            .map(|(a, &i)| a.labels[i].clone())
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let max: Vec<(String, Vec<f64>)> = cells
-        .iter()
-        .map(|s| (label(s), s.records.iter().map(|r| r.max_error_m).collect()))
-        .collect();
-    let title = "Max error per cell (every run with a result)".to_string();
-    save(
-        title.clone(),
-        "max-error.png".into(),
-        error_distribution_chart(&title, "max error (m)", &max)?,
-    )?;
-    let fin: Vec<(String, Vec<f64>)> = cells
-        .iter()
-        .map(|s| {
-            let v = s
-                .records
-                .iter()
-                .filter(|r| r.finished())
-                .map(|r| r.final_error_m);
-            (label(s), v.collect())
-        })
-        .collect();
-    let title = "Final error per cell (finished runs)".to_string();
-    save(
-        title.clone(),
-        "final-error.png".into(),
-        error_distribution_chart(&title, "final error (m)", &fin)?,
-    )?;
-    Ok(out)
-}
-
 /// Writes `runs.csv`, the plots and `summary.md` into `dir`; returns the files written.
 pub fn write_reports(c: &Collected, dir: &Path) -> Result<Vec<PathBuf>, SweepError> {
     let csv_file = dir.join("runs.csv");
     qualnav_files::write_atomic(&csv_file, runs_csv(c).as_bytes())?;
     let plots = if c.records().next().is_some() {
-        write_plots(c, dir)?
+        plots::write_plots(c, dir)?
     } else {
         Vec::new()
     };

@@ -67,6 +67,30 @@ pub struct RunCensus {
     pub replay_checked: usize,
     /// Of them, found off target.
     pub off_target: usize,
+    /// How many of the stored, the mistracked and the off-target features were taught
+    /// on a depth edge (their tracking window spanned two surfaces); None in results of
+    /// builds before the census tested windows.
+    #[serde(default)]
+    pub on_edge: Option<EdgeCounts>,
+}
+
+/// The depth-edge parts of a [`RunCensus`]'s stored, mistracked and off-target counts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EdgeCounts {
+    pub stored: usize,
+    pub mistracked: usize,
+    pub off_target: usize,
+}
+
+impl EdgeCounts {
+    /// The counts in `runs.csv`'s column order ([`EdgeCounts::COLUMNS`]).
+    pub fn values(&self) -> [usize; 3] {
+        [self.stored, self.mistracked, self.off_target]
+    }
+
+    /// `runs.csv`'s names for [`EdgeCounts::values`].
+    pub const COLUMNS: [&'static str; 3] =
+        ["stored_on_edge", "mistracked_on_edge", "off_target_on_edge"];
 }
 
 impl RunCensus {
@@ -79,6 +103,11 @@ impl RunCensus {
             mistracked: c.teach_mistracked.total(),
             replay_checked: c.replay_checked(),
             off_target: c.replay_off_target.total(),
+            on_edge: Some(EdgeCounts {
+                stored: c.teach_stored_on_edge.total(),
+                mistracked: c.teach_mistracked_on_edge.total(),
+                off_target: c.replay_off_target_on_edge.total(),
+            }),
         }
     }
 
