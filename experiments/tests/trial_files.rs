@@ -31,7 +31,9 @@ fn every_shipped_trial_loads_and_its_world_exists() {
     let files = discover(&experiments_dir()).unwrap();
     assert!(files.len() >= 3, "{files:?}");
     assert!(files.iter().all(|f| f.file_name().unwrap() != "Cargo.toml"));
-    for f in files {
+    let diagnostics = discover(&experiments_dir().join("diagnostics")).unwrap();
+    assert!(diagnostics.len() >= 2, "{diagnostics:?}");
+    for f in files.into_iter().chain(diagnostics) {
         let spec = TrialSpec::load(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         assert!(
             spec.scene_path().is_file(),

@@ -11,6 +11,7 @@
 //! The worlds stand for the places of the paper's trials (Chen & Birchfield, §V).
 
 pub mod bounds;
+pub mod coplanar;
 pub mod exact;
 pub mod foliage;
 pub mod mesh;

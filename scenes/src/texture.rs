@@ -19,6 +19,9 @@ pub enum TextureName {
     Planks,
     /// Painted wall, faint roller texture, with posters/notices.
     PaintedWall,
+    /// Bare paint: the painted wall's roller texture alone (a hallway's walls, whose
+    /// notices and doors are objects of their own).
+    Paint,
     /// Asphalt aggregate with painted parking-bay markings.
     Asphalt,
     /// Grass blades at several scales.
@@ -39,12 +42,13 @@ pub enum TextureName {
 
 impl TextureName {
     /// Every texture name, for listings.
-    pub const ALL: [TextureName; 13] = [
+    pub const ALL: [TextureName; 14] = [
         TextureName::Plain,
         TextureName::Noise,
         TextureName::Bricks,
         TextureName::Planks,
         TextureName::PaintedWall,
+        TextureName::Paint,
         TextureName::Asphalt,
         TextureName::Grass,
         TextureName::Gravel,
@@ -108,6 +112,12 @@ fn hash(x: i64, y: i64, seed: u64) -> u32 {
 /// Hash to 0..1.
 fn unit(x: i64, y: i64, seed: u64) -> f64 {
     hash(x, y, seed) as f64 / u32::MAX as f64
+}
+
+/// Faint roller texture: little for the tracker, as on a real painted wall.
+fn roller_paint(u: f64, v: f64, seed: u64) -> [f64; 3] {
+    let g = 0.82 + 0.03 * fbm(u, v, 16, 4, seed);
+    [g, g * 0.99, g * 0.95]
 }
 
 /// Tileable value noise with `period` lattice cells across the unit square, 0..1
@@ -248,10 +258,9 @@ fn texel(name: TextureName, seed: u64, u: f64, v: f64) -> [f64; 3] {
             }
             c
         }
+        T::Paint => roller_paint(u, v, seed),
         T::PaintedWall => {
-            // Faint roller texture: little for the tracker, as on a real painted wall.
-            let g = 0.82 + 0.03 * fbm(u, v, 16, 4, seed);
-            let mut c = [g, g * 0.99, g * 0.95];
+            let mut c = roller_paint(u, v, seed);
             // Two posters with blocky print, placed by the seed.
             for k in 0..2u64 {
                 let cx = 0.2 + 0.6 * unit(k as i64, 10, seed);
@@ -358,6 +367,30 @@ mod tests {
             generate(TextureName::Bricks, 1),
             generate(TextureName::Bricks, 2)
         );
+    }
+
+    #[test]
+    fn bare_paint_is_the_painted_wall_without_its_posters() {
+        let range = |t: &Texture| {
+            let g = t.rgba.iter().map(|p| p[1]);
+            g.clone().max().unwrap() - g.min().unwrap()
+        };
+        for seed in 0..4 {
+            let paint = generate(TextureName::Paint, seed);
+            let wall = generate(TextureName::PaintedWall, seed);
+            // The posters' ink spans most of the gray scale; bare paint a few levels.
+            assert!(range(&wall) > 100, "seed {seed}: {}", range(&wall));
+            assert!(range(&paint) < 16, "seed {seed}: {}", range(&paint));
+            // Outside the posters the two are the same paint.
+            let same = paint
+                .rgba
+                .iter()
+                .zip(&wall.rgba)
+                .filter(|(a, b)| a == b)
+                .count();
+            assert!(same * 2 > paint.rgba.len(), "seed {seed}: {same}");
+            assert!(same < paint.rgba.len(), "seed {seed}: no posters");
+        }
     }
 
     #[test]

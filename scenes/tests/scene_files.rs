@@ -132,6 +132,45 @@ fn negative_size_is_rejected() {
 }
 
 #[test]
+fn a_billboard_in_a_face_of_a_box_is_rejected_and_one_a_centimetre_off_loads() {
+    // GOOD's box (5, 0), turned 30°, 1 m deep: its +x face is 0.5 m out along 30°.
+    let yaw = 30f64.to_radians();
+    let sheet = |out_m: f64| {
+        let (x, y) = (5.0 + out_m * yaw.cos(), out_m * yaw.sin());
+        format!(
+            "{GOOD}\n[[billboard]]\npose = {{ position_m = [{x:.4}, {y:.4}, 0.2], yaw_deg = 120 }}\n\
+             size_m = [0.8, 0.6]\nmaterial = {{ texture = \"noise\" }}\n"
+        )
+    };
+    let text = sheet(0.5);
+    assert_invalid(
+        &text,
+        "yaw_deg = 120",
+        "billboard[0].pose",
+        "lies in a face of box[0]",
+    );
+    assert!(err(&text).to_string().contains("z-fighting"));
+    let off = Scene::from_toml_str(&sheet(0.51)).unwrap();
+    assert_eq!(off.billboards.len(), 1);
+}
+
+#[test]
+fn a_billboard_overlapping_another_in_its_plane_is_rejected() {
+    let text = format!(
+        "{GOOD}\n[[billboard]]\npose = {{ position_m = [-3, 2, 0] }}\nsize_m = [1, 2]\n\
+         material = {{ texture = \"planks\" }}\n\n[[billboard]]\n\
+         pose = {{ position_m = [-2.4, 2, 1] }}\nsize_m = [0.6, 0.5]\n\
+         material = {{ texture = \"noise\" }}\n"
+    );
+    assert_invalid(
+        &text,
+        "position_m = [-2.4, 2, 1]",
+        "billboard[1].pose",
+        "lies in billboard[0]",
+    );
+}
+
+#[test]
 fn out_of_range_light_is_rejected() {
     let text = GOOD.replace("sun_elevation_deg = 40", "sun_elevation_deg = 120");
     let e = err(&text);
@@ -533,4 +572,45 @@ fn bad_wind_is_rejected_naming_the_field_and_its_line() {
 fn wind_in_a_world_without_foliage_is_rejected() {
     let text = format!("{GOOD}\n[wind]\nsway_m = 0.05\n");
     assert_invalid(&text, "[wind]", "wind", "[[foliage]]");
+}
+
+#[test]
+fn the_bare_corner_diagnostic_is_the_corridor_with_nothing_on_its_walls_at_the_corner() {
+    // Within 1.6 m of the corner (x > 16, y < 2.8): in corridor.toml a wall with
+    // posters faces the first leg; in the diagnostic every wall there is bare paint and
+    // nothing but the skirting hangs on it. Elsewhere the two are the same hallway.
+    let (corridor, bare) = (world("corridor.toml"), world("corridor-bare-corner.toml"));
+    assert_eq!(bare.planes, corridor.planes);
+    assert_eq!(bare.lighting, corridor.lighting);
+    let at_corner = |[x, y, _]: [f64; 3]| x > 16.0 && y < 2.8;
+    // The walls (upright, not turned) whose footprint reaches into that square.
+    let walls_at_corner = |s: &Scene| -> Vec<Option<TextureName>> {
+        s.boxes
+            .iter()
+            .filter(|b| {
+                let ([x, y, _], [sx, sy, h]) = (b.pose.position_m, b.size_m);
+                assert_eq!(b.pose.yaw_deg, 0.0);
+                h > 2.0 && x + sx / 2.0 > 16.0 && y - sy / 2.0 < 2.8
+            })
+            .map(|b| b.material.texture)
+            .collect()
+    };
+    assert!(walls_at_corner(&corridor).contains(&Some(TextureName::PaintedWall)));
+    let bare_walls = walls_at_corner(&bare);
+    assert!(bare_walls.len() >= 3, "{bare_walls:?}");
+    assert!(bare_walls.iter().all(|t| *t == Some(TextureName::Paint)));
+    let hung_at_corner = bare
+        .billboards
+        .iter()
+        .filter(|b| b.size_m[1] > 0.2 && at_corner(b.pose.position_m))
+        .count();
+    assert_eq!(hung_at_corner, 0);
+    let doors = |s: &Scene| {
+        s.billboards
+            .iter()
+            .filter(|b| b.material.texture == Some(TextureName::Planks))
+            .count()
+    };
+    // The side arm's three doors, as along the first leg.
+    assert_eq!(doors(&bare), doors(&corridor) + 3);
 }
