@@ -495,6 +495,35 @@ mod tests {
     }
 
     #[test]
+    fn a_cells_mistracks_give_their_depth_edge_share_only_when_every_run_counted_edges() {
+        let run = |mistracked, on_edge: Option<usize>| RunCensus {
+            teach_checked: 100,
+            mistracked,
+            on_edge: on_edge.map(|e| EdgeCounts {
+                mistracked: e,
+                ..EdgeCounts::default()
+            }),
+            ..RunCensus::default()
+        };
+        let (a, b) = (run(10, Some(5)), run(30, Some(5)));
+        let share = |runs: &[&RunCensus]| {
+            edge_share(
+                runs,
+                |c| c.mistracked,
+                |c| c.teach_checked,
+                |e| e.mistracked,
+            )
+        };
+        assert_eq!(
+            share(&[&a, &b]),
+            "20 % of 200, 25 % of them on a depth edge"
+        );
+        // An older result without edge counts: the share alone, not a share of a part.
+        let old = run(30, None);
+        assert_eq!(share(&[&a, &old]), "20 % of 200");
+    }
+
+    #[test]
     fn median_and_p90_skip_non_finite_values() {
         let (m, p90) = median_p90([3.0, 1.0, f64::NAN, 2.0, 10.0].into_iter()).unwrap();
         assert_eq!(m, 2.5);
