@@ -73,24 +73,42 @@ impl Upright {
     }
 }
 
-/// The first thing billboard `i` of `billboards` lies in: `("box", j)` or
-/// `("billboard", j)` (an earlier billboard), if any.
+/// What a billboard lies in the plane of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InPlaneOf {
+    /// A side face of `boxes[j]`.
+    BoxFace(usize),
+    /// An earlier billboard, `billboards[j]`.
+    Billboard(usize),
+}
+
+impl std::fmt::Display for InPlaneOf {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            InPlaneOf::BoxFace(j) => write!(f, "a face of box[{j}]"),
+            InPlaneOf::Billboard(j) => write!(f, "billboard[{j}]"),
+        }
+    }
+}
+
+/// The first thing billboard `i` of `billboards` lies in: a box's side face or an
+/// earlier billboard, if any.
 pub fn billboard_in_a_plane(
     i: usize,
     billboards: &[Billboard],
     boxes: &[BoxObject],
-) -> Option<(&'static str, usize)> {
+) -> Option<InPlaneOf> {
     let me = Upright::billboard(&billboards[i]);
     if let Some(j) = boxes
         .iter()
         .position(|b| Upright::box_sides(b).iter().any(|s| s.coincides(&me)))
     {
-        return Some(("box", j));
+        return Some(InPlaneOf::BoxFace(j));
     }
     billboards[..i]
         .iter()
         .position(|b| Upright::billboard(b).coincides(&me))
-        .map(|j| ("billboard", j))
+        .map(InPlaneOf::Billboard)
 }
 
 #[cfg(test)]
@@ -141,7 +159,10 @@ mod tests {
         let boxes = [wall(30.0)];
         let (nx, ny) = (-yaw.sin() * 0.1, yaw.cos() * 0.1);
         let b = [billboard(nx, ny, 30.0, 1.0)];
-        assert_eq!(billboard_in_a_plane(0, &b, &boxes), Some(("box", 0)));
+        assert_eq!(
+            billboard_in_a_plane(0, &b, &boxes),
+            Some(InPlaneOf::BoxFace(0))
+        );
         // In the face's plane but beyond the wall's end: nothing to fight with.
         let b = [billboard(3.0, 0.1, 0.0, 1.0)];
         assert_eq!(billboard_in_a_plane(0, &b, &[wall(0.0)]), None);
@@ -155,7 +176,7 @@ mod tests {
         ];
         assert_eq!(
             billboard_in_a_plane(1, &overlapping, &[]),
-            Some(("billboard", 0))
+            Some(InPlaneOf::Billboard(0))
         );
         let side_by_side = [
             billboard(0.0, 2.0, 90.0, 1.0),

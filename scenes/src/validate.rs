@@ -259,14 +259,13 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         c.pose(&p.key("pose"), &b.pose)?;
         c.positive(&p.key("size_m"), &b.size_m)?;
         c.material(scene, &p.key("material"), &b.material)?;
-        if let Some((what, j)) =
+        if let Some(other) =
             crate::coplanar::billboard_in_a_plane(i, &scene.billboards, &scene.boxes)
         {
-            let face = if what == "box" { "a face of " } else { "" };
             return Err(c.invalid(
                 &p.key("pose"),
                 format!(
-                    "lies in {face}{what}[{j}] (closer than {} mm to its plane, overlapping it): \
+                    "lies in {other} (closer than {} mm to its plane, overlapping it): \
                      the depth test cannot tell which is in front, so they flicker through each \
                      other (z-fighting); move it a centimetre off, as a poster hangs off its wall",
                     crate::coplanar::MIN_GAP_M * 1e3
