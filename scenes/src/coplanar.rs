@@ -1,8 +1,10 @@
-//! Upright rectangles that lie in one plane: a billboard in a box's face or in another
-//! billboard. The depth test cannot order two surfaces at the same depth, so which one
+//! Surfaces that lie in one plane: a billboard in a box's face or in another billboard,
+//! and a box's face flush with another box's facing the same way (books flush with their
+//! shelf, walls overlapping at a corner, paving slabs overlapping at one height). The
+//! depth test cannot order two surfaces at the same depth, so which one
 //! shows changes from pixel to pixel, from pose to pose and between GL and Vulkan
 //! (z-fighting): stripes that the tracker takes for texture and that no real wall has.
-//! A world hangs a poster a centimetre off its wall.
+//! A world hangs a poster a centimetre off its wall and lets walls meet end to side.
 
 use crate::{Billboard, BoxObject};
 
@@ -36,22 +38,7 @@ impl Upright {
 
     /// The four side faces of a box.
     pub fn box_sides(b: &BoxObject) -> [Upright; 4] {
-        let [x, y, z] = b.pose.position_m;
-        let [sx, sy, h] = b.size_m;
-        let yaw = b.pose.yaw_deg.to_radians();
-        let (ax, ay) = ([yaw.cos(), yaw.sin()], [-yaw.sin(), yaw.cos()]);
-        let side = |normal: [f64; 2], offset: f64, along: [f64; 2], half_width: f64| Upright {
-            base: [x + normal[0] * offset, y + normal[1] * offset],
-            along,
-            half_width,
-            z: [z, z + h],
-        };
-        [
-            side(ax, sx / 2.0, ay, sy / 2.0),
-            side(ax, -sx / 2.0, ay, sy / 2.0),
-            side(ay, sy / 2.0, ax, sx / 2.0),
-            side(ay, -sy / 2.0, ax, sx / 2.0),
-        ]
+        box_faces(b).map(|(face, _)| face)
     }
 
     /// Whether the two lie in one plane (parallel, closer than [`MIN_GAP_M`]) and
@@ -71,6 +58,91 @@ impl Upright {
         let overlap_height = self.z[1].min(other.z[1]) - self.z[0].max(other.z[0]);
         overlap_width > MIN_GAP_M && overlap_height > MIN_GAP_M
     }
+}
+
+/// The four side faces of a box, each with the unit normal it faces outwards.
+fn box_faces(b: &BoxObject) -> [(Upright, [f64; 2]); 4] {
+    let [x, y, z] = b.pose.position_m;
+    let [sx, sy, h] = b.size_m;
+    let yaw = b.pose.yaw_deg.to_radians();
+    let (ax, ay) = ([yaw.cos(), yaw.sin()], [-yaw.sin(), yaw.cos()]);
+    let side = |normal: [f64; 2], offset: f64, along: [f64; 2], half_width: f64| {
+        let face = Upright {
+            base: [x + normal[0] * offset, y + normal[1] * offset],
+            along,
+            half_width,
+            z: [z, z + h],
+        };
+        let sign = offset.signum();
+        (face, [normal[0] * sign, normal[1] * sign])
+    };
+    [
+        side(ax, sx / 2.0, ay, sy / 2.0),
+        side(ax, -sx / 2.0, ay, sy / 2.0),
+        side(ay, sy / 2.0, ax, sx / 2.0),
+        side(ay, -sy / 2.0, ax, sx / 2.0),
+    ]
+}
+
+/// The corners of a box's footprint on the ground.
+fn footprint(b: &BoxObject) -> [[f64; 2]; 4] {
+    let [x, y, _] = b.pose.position_m;
+    let [hx, hy] = [b.size_m[0] / 2.0, b.size_m[1] / 2.0];
+    let yaw = b.pose.yaw_deg.to_radians();
+    let (c, s) = (yaw.cos(), yaw.sin());
+    [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]
+        .map(|[u, v]| [x + c * u - s * v, y + s * u + c * v])
+}
+
+/// Whether two boxes' tops lie at one height and overlap there by more than
+/// [`MIN_GAP_M`] (two convex footprints overlap unless one of their edges' normals
+/// separates them).
+fn tops_coincide(a: &BoxObject, b: &BoxObject) -> bool {
+    let top = |b: &BoxObject| b.pose.position_m[2] + b.size_m[2];
+    if (top(a) - top(b)).abs() >= MIN_GAP_M {
+        return false;
+    }
+    let (pa, pb) = (footprint(a), footprint(b));
+    let axes = [a, b].map(|b| {
+        let yaw = b.pose.yaw_deg.to_radians();
+        [[yaw.cos(), yaw.sin()], [-yaw.sin(), yaw.cos()]]
+    });
+    axes.iter().flatten().all(|axis| {
+        let span = |p: &[[f64; 2]; 4]| {
+            let d = p.map(|q| q[0] * axis[0] + q[1] * axis[1]);
+            (
+                d.iter().copied().fold(f64::INFINITY, f64::min),
+                d.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            )
+        };
+        let ((a0, a1), (b0, b1)) = (span(&pa), span(&pb));
+        a1.min(b1) - a0.max(b0) > MIN_GAP_M
+    })
+}
+
+/// The first earlier box of `boxes` that box `i` shares a surface with: a side face in
+/// the plane of one of the other's facing the same way, or a top at the other's height,
+/// overlapping it. (Faces back to back, as where two boxes abut, face away from each
+/// other and never show together.)
+pub fn box_in_a_plane(i: usize, boxes: &[BoxObject]) -> Option<usize> {
+    let me = &boxes[i];
+    let mine = box_faces(me);
+    // Boxes whose footprints' circumcircles are apart share nothing: a cheap first test
+    // keeps a world of many boxes quick to check.
+    let reach = |b: &BoxObject| 0.5 * b.size_m[0].hypot(b.size_m[1]);
+    boxes[..i].iter().position(|other| {
+        let [dx, dy] = [0, 1].map(|k| other.pose.position_m[k] - me.pose.position_m[k]);
+        if dx.hypot(dy) > reach(me) + reach(other) + MIN_GAP_M {
+            return false;
+        }
+        let theirs = box_faces(other);
+        let sides = mine.iter().any(|(f, n)| {
+            theirs
+                .iter()
+                .any(|(g, m)| n[0] * m[0] + n[1] * m[1] > 0.5 && f.coincides(g))
+        });
+        sides || tops_coincide(me, other)
+    })
 }
 
 /// What a billboard lies in the plane of.
@@ -188,5 +260,74 @@ mod tests {
             billboard(0.0, 2.0, 0.0, 1.0),
         ];
         assert_eq!(billboard_in_a_plane(1, &crossing, &[]), None);
+    }
+
+    fn block(x: f64, y: f64, yaw_deg: f64, size_m: [f64; 3]) -> BoxObject {
+        BoxObject {
+            pose: Pose {
+                position_m: [x, y, 0.0],
+                yaw_deg,
+            },
+            size_m,
+            material: material(),
+            collide: true,
+        }
+    }
+
+    #[test]
+    fn boxes_side_by_side_or_back_to_back_share_no_surface() {
+        // Two walls end to end: their long faces in one plane but not overlapping, their
+        // ends back to back; their tops meet along a line.
+        let walls = [
+            block(0.5, 0.0, 0.0, [1.0, 0.2, 3.0]),
+            block(1.5, 0.0, 0.0, [1.0, 0.2, 3.0]),
+        ];
+        assert_eq!(box_in_a_plane(1, &walls), None);
+        // A corner where one wall's end abuts the other's side.
+        let corner = [
+            block(0.0, 0.0, 0.0, [4.0, 0.2, 3.0]),
+            block(1.9, 1.1, 0.0, [0.2, 2.0, 3.0]),
+        ];
+        assert_eq!(box_in_a_plane(1, &corner), None);
+    }
+
+    #[test]
+    fn a_face_flush_with_another_facing_the_same_way_is_found() {
+        // Books in a shelf, their fronts flush with its front (-x); a centimetre proud,
+        // the books' front is in front everywhere.
+        let shelf = block(11.6, -3.5, 0.0, [0.4, 1.0, 2.0]);
+        let books = |x: f64| BoxObject {
+            pose: Pose {
+                position_m: [x, -3.5, 0.3],
+                yaw_deg: 0.0,
+            },
+            ..block(0.0, 0.0, 0.0, [0.3, 0.9, 0.3])
+        };
+        assert_eq!(box_in_a_plane(1, &[shelf.clone(), books(11.55)]), Some(0));
+        assert_eq!(box_in_a_plane(1, &[shelf, books(11.54)]), None);
+        // Two walls overlapping at an L-joint: their ends flush with each other's sides
+        // and their tops at one height over the shared square.
+        let joint = [
+            block(0.0, 0.0, 0.0, [4.0, 0.2, 3.0]),
+            block(1.9, 1.0, 0.0, [0.2, 2.2, 3.0]),
+        ];
+        assert_eq!(box_in_a_plane(1, &joint), Some(0));
+    }
+
+    #[test]
+    fn tops_at_one_height_count_only_where_the_footprints_overlap() {
+        let slab = |x: f64, y: f64, yaw: f64, h: f64| block(x, y, yaw, [1.5, 2.0, h]);
+        let overlapping = [slab(0.0, 0.0, 10.0, 0.01), slab(1.2, 0.3, 14.0, 0.01)];
+        assert_eq!(box_in_a_plane(1, &overlapping), Some(0));
+        let stepped = [slab(0.0, 0.0, 10.0, 0.01), slab(1.2, 0.3, 14.0, 0.013)];
+        assert_eq!(box_in_a_plane(1, &stepped), None);
+        // Turned 45°, corner to corner: their bounding squares overlap, the slabs do not.
+        // The turned one's edge runs x + y = √2; the other's corner is (1, 1).
+        let d = 2.0;
+        let diagonal = [
+            block(0.0, 0.0, 45.0, [2.0, 2.0, 0.01]),
+            block(d, d, 0.0, [2.0, 2.0, 0.01]),
+        ];
+        assert_eq!(box_in_a_plane(1, &diagonal), None);
     }
 }

@@ -246,6 +246,18 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         c.pose(&p.key("pose"), &b.pose)?;
         c.positive(&p.key("size_m"), &b.size_m)?;
         c.material(scene, &p.key("material"), &b.material)?;
+        if let Some(j) = crate::coplanar::box_in_a_plane(i, &scene.boxes) {
+            return Err(c.invalid(
+                &p.key("pose"),
+                format!(
+                    "shares a surface with box[{j}] (a face closer than {} mm to one of its \
+                     faces, facing the same way and overlapping it): the depth test cannot \
+                     tell which is in front, so their textures flicker through each other \
+                     (z-fighting); set one a centimetre back, or make them one box",
+                    crate::coplanar::MIN_GAP_M * 1e3
+                ),
+            ));
+        }
     }
     for (i, cy) in scene.cylinders.iter().enumerate() {
         let p = root.key("cylinder").index(i);

@@ -171,6 +171,62 @@ fn a_billboard_overlapping_another_in_its_plane_is_rejected() {
 }
 
 #[test]
+fn a_box_flush_with_a_face_of_another_is_rejected_and_one_a_centimetre_back_loads() {
+    // A low block in front of GOOD's box (5, 0), turned 30° and 1 m deep: its front (+x)
+    // face 0.5 m out along 30°, the block 0.4 m deep, its own +x face at `front_m`.
+    let yaw = 30f64.to_radians();
+    let block = |front_m: f64| {
+        let c = front_m - 0.2;
+        let (x, y) = (5.0 + c * yaw.cos(), c * yaw.sin());
+        format!(
+            "{GOOD}\n[[box]]\npose = {{ position_m = [{x:.4}, {y:.4}, 0], yaw_deg = 30 }}\n\
+             size_m = [0.4, 0.8, 0.5]\nmaterial = {{ texture = \"planks\" }}\n"
+        )
+    };
+    let text = block(0.5);
+    let pose_line = text.lines().rev().find(|l| l.starts_with("pose")).unwrap();
+    assert_invalid(
+        &text,
+        pose_line,
+        "box[1].pose",
+        "shares a surface with box[0]",
+    );
+    assert!(err(&text).to_string().contains("z-fighting"));
+    // A centimetre proud of the face, as a book stands out of its shelf: one surface
+    // is in front everywhere.
+    let proud = Scene::from_toml_str(&block(0.51)).unwrap();
+    assert_eq!(proud.boxes.len(), 2);
+}
+
+#[test]
+fn paving_slabs_overlapping_at_one_height_are_rejected() {
+    let slab = |x: f64, yaw: f64, h: f64| {
+        format!(
+            "[[box]]\npose = {{ position_m = [{x}, -4, 0], yaw_deg = {yaw} }}\n\
+             size_m = [1.5, 2.0, {h}]\nmaterial = {{ texture = \"noise\" }}\ncollide = false\n\n"
+        )
+    };
+    let text = format!(
+        "{GOOD}\n{}{}",
+        slab(-3.0, 10.0, 0.01),
+        slab(-1.8, 14.0, 0.01)
+    );
+    assert_invalid(
+        &text,
+        "position_m = [-1.8, -4, 0], yaw_deg = 14",
+        "box[2].pose",
+        "shares a surface with box[1]",
+    );
+    // Their tops 3 mm apart: the higher one shows where they overlap.
+    let stepped = format!(
+        "{GOOD}\n{}{}",
+        slab(-3.0, 10.0, 0.01),
+        slab(-1.8, 14.0, 0.013)
+    );
+    assert_eq!(Scene::from_toml_str(&stepped).unwrap().boxes.len(), 3);
+}
+
+#[test]
 fn out_of_range_light_is_rejected() {
     let text = GOOD.replace("sun_elevation_deg = 40", "sun_elevation_deg = 120");
     let e = err(&text);

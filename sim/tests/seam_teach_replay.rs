@@ -22,7 +22,8 @@ use qualnav_sim::seam::{self, SeamConfig, Simulation};
 use qualnav_sim::teacher::{SimTeacher, TeacherConfig};
 use qualnav_sim::timing::{TimedCamera, TimedRenderer};
 
-/// A small textured room: floor, walls ahead and to the sides, boxes and a poster.
+/// A small textured room: floor, walls ahead and to the sides (ending at the front
+/// wall's face, so that no two tops overlap at one height), boxes and a poster.
 const ROOM: &str = r#"
 [[plane]]
 center_m = [3.0, 0.0]
@@ -35,13 +36,13 @@ size_m = [0.2, 8.0, 2.5]
 material = { texture = "bricks", tile_m = [1.0, 1.0] }
 
 [[box]]
-pose = { position_m = [3.0, 3.0, 0.0] }
-size_m = [12.0, 0.2, 2.5]
+pose = { position_m = [2.45, 3.0, 0.0] }
+size_m = [10.9, 0.2, 2.5]
 material = { texture = "painted-wall", tile_m = [2.0, 2.0], seed = 3 }
 
 [[box]]
-pose = { position_m = [3.0, -3.0, 0.0] }
-size_m = [12.0, 0.2, 2.5]
+pose = { position_m = [2.45, -3.0, 0.0] }
+size_m = [10.9, 0.2, 2.5]
 material = { texture = "bricks", tile_m = [1.2, 1.2], seed = 5 }
 
 [[box]]
