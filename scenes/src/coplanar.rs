@@ -60,12 +60,17 @@ impl Upright {
     }
 }
 
+/// A box's local x and y axes on the ground (unit vectors).
+fn box_axes(b: &BoxObject) -> [[f64; 2]; 2] {
+    let yaw = b.pose.yaw_deg.to_radians();
+    [[yaw.cos(), yaw.sin()], [-yaw.sin(), yaw.cos()]]
+}
+
 /// The four side faces of a box, each with the unit normal it faces outwards.
 fn box_faces(b: &BoxObject) -> [(Upright, [f64; 2]); 4] {
     let [x, y, z] = b.pose.position_m;
     let [sx, sy, h] = b.size_m;
-    let yaw = b.pose.yaw_deg.to_radians();
-    let (ax, ay) = ([yaw.cos(), yaw.sin()], [-yaw.sin(), yaw.cos()]);
+    let [ax, ay] = box_axes(b);
     let side = |normal: [f64; 2], offset: f64, along: [f64; 2], half_width: f64| {
         let face = Upright {
             base: [x + normal[0] * offset, y + normal[1] * offset],
@@ -88,10 +93,9 @@ fn box_faces(b: &BoxObject) -> [(Upright, [f64; 2]); 4] {
 fn footprint(b: &BoxObject) -> [[f64; 2]; 4] {
     let [x, y, _] = b.pose.position_m;
     let [hx, hy] = [b.size_m[0] / 2.0, b.size_m[1] / 2.0];
-    let yaw = b.pose.yaw_deg.to_radians();
-    let (c, s) = (yaw.cos(), yaw.sin());
+    let [ax, ay] = box_axes(b);
     [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]
-        .map(|[u, v]| [x + c * u - s * v, y + s * u + c * v])
+        .map(|[u, v]| [x + ax[0] * u + ay[0] * v, y + ax[1] * u + ay[1] * v])
 }
 
 /// Whether two boxes' tops lie at one height and overlap there by more than
@@ -103,10 +107,7 @@ fn tops_coincide(a: &BoxObject, b: &BoxObject) -> bool {
         return false;
     }
     let (pa, pb) = (footprint(a), footprint(b));
-    let axes = [a, b].map(|b| {
-        let yaw = b.pose.yaw_deg.to_radians();
-        [[yaw.cos(), yaw.sin()], [-yaw.sin(), yaw.cos()]]
-    });
+    let axes = [box_axes(a), box_axes(b)];
     axes.iter().flatten().all(|axis| {
         let span = |p: &[[f64; 2]; 4]| {
             let d = p.map(|q| q[0] * axis[0] + q[1] * axis[1]);
