@@ -84,9 +84,10 @@ pub struct Args {
     /// seed is not a verdict.
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     seeds: u32,
-    /// Trials run at once, each on its own rendering device [default: the number of CPU
-    /// cores]. Results do not depend on it (a trial's numbers and files are the same with
-    /// any N); each trial's wall time does, as trials share the machine. On Mesa's
+    /// Trials run at once, each on its own rendering device (under GL all on one: two GL
+    /// devices drawing at once in one process crash Mesa's llvmpipe now and then)
+    /// [default: the number of CPU cores]. Results do not depend on it (a trial's numbers
+    /// and files are the same with any N); each trial's wall time does, as trials share the machine. On Mesa's
     /// software rasterisers two at once on two cores finish a batch sooner than one
     /// (rendering leaves a core partly idle while the navigator and physics run). With
     /// N > 1 the longest trials (by their expected frames) start first.
@@ -468,10 +469,11 @@ fn default_jobs() -> usize {
 }
 
 /// Runs `run(i, slot, device)` for every i in `order` on `jobs` worker threads
-/// (slots), each with its own rendering device (slot 0 the process's shared one), taking
-/// the next i of `order` as it becomes free; the results in the order of i (`order` is a
-/// permutation of 0..n). Separate devices keep the trials' frames apart: on Mesa each
-/// has its own queue and rasteriser threads.
+/// (slots), each with its own rendering device where the driver allows it (slot 0 the
+/// process's shared one; `Gpu::for_another_worker`), taking the next i of `order` as it
+/// becomes free; the results in the order of i (`order` is a permutation of 0..n).
+/// Separate devices let two trials render at once: on Mesa's Vulkan each has its own
+/// queue and rasteriser threads.
 fn run_in_parallel(
     order: &[usize],
     jobs: usize,
@@ -488,7 +490,7 @@ fn run_in_parallel(
                 let gpu = if slot == 0 {
                     Gpu::shared()
                 } else {
-                    Gpu::new().map(Arc::new)
+                    Gpu::for_another_worker()
                 }
                 .map_err(|e| e.to_string());
                 while let Some(&i) = order.get(next.fetch_add(1, Ordering::Relaxed)) {

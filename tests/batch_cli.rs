@@ -148,26 +148,28 @@ fn batch_with_seeds_runs_every_seed_and_counts_the_finished_ones() {
     assert!(!refused.status.success());
 }
 
-/// `--jobs 2` runs two trials at once, each on its own rendering device, and writes the
-/// very trajectories and decisions that one at a time writes: a trial's result depends
-/// on the trial alone, not on what else the machine renders meanwhile.
-#[test]
-fn trials_run_at_once_write_what_one_at_a_time_writes() {
-    let outs: Vec<tempfile::TempDir> = ["2", "1"]
+/// `--jobs 2` runs two trials at once and writes the very trajectories and decisions that
+/// one at a time writes: a trial's result depends on the trial alone, not on what else
+/// the machine renders meanwhile. `backend` is `WGPU_BACKEND`'s value (None: the
+/// default pick); returns `--jobs 2`'s log.
+fn jobs_2_writes_what_jobs_1_writes(backend: Option<&str>) -> String {
+    let runs: Vec<(tempfile::TempDir, String)> = ["2", "1"]
         .iter()
         .map(|jobs| {
             let out = tempfile::tempdir().unwrap();
-            let status = qualnav()
-                .arg("batch")
+            let mut cmd = qualnav();
+            cmd.arg("batch")
                 .arg(tiny())
                 .args(["--seeds", "2", "--jobs", jobs, "--out"])
-                .arg(out.path())
-                .output()
-                .unwrap();
-            let stderr = String::from_utf8_lossy(&status.stderr);
+                .arg(out.path());
+            if let Some(backend) = backend {
+                cmd.env("WGPU_BACKEND", backend);
+            }
+            let status = cmd.output().unwrap();
+            let stderr = String::from_utf8_lossy(&status.stderr).into_owned();
             assert!(status.status.success(), "{stderr}");
             assert!(stderr.contains(&format!("{jobs} at a time")), "{stderr}");
-            out
+            (out, stderr)
         })
         .collect();
     for seed in ["seed-3", "seed-4"] {
@@ -176,13 +178,29 @@ fn trials_run_at_once_write_what_one_at_a_time_writes() {
                 std::fs::read(out.path().join("tiny").join(seed).join(file)).unwrap()
             };
             assert!(
-                read(&outs[0]) == read(&outs[1]),
+                read(&runs[0].0) == read(&runs[1].0),
                 "{seed}/{file} differs between --jobs 2 and --jobs 1"
             );
         }
     }
-    let summary = std::fs::read_to_string(outs[0].path().join("summary.md")).unwrap();
+    let summary = std::fs::read_to_string(runs[0].0.path().join("summary.md")).unwrap();
     assert!(summary.contains("2 trial(s) at a time"), "{summary}");
+    runs.into_iter().next().expect("two runs").1
+}
+
+#[test]
+fn trials_run_at_once_write_what_one_at_a_time_writes() {
+    jobs_2_writes_what_jobs_1_writes(None);
+}
+
+/// Under GL the workers share the process's one device (two GL devices drawing at once
+/// crash Mesa's llvmpipe now and then) and still write what one at a time writes.
+#[test]
+fn gl_workers_share_one_device_and_write_what_one_at_a_time_writes() {
+    let log = jobs_2_writes_what_jobs_1_writes(Some("gl"));
+    assert!(log.contains("(Gl, "), "GL did not run: {log}");
+    assert!(log.contains("share the process's one GL device"), "{log}");
+    assert_eq!(log.matches("renderer adapter:").count(), 1, "{log}");
 }
 
 #[test]

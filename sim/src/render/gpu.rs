@@ -39,6 +39,26 @@ impl Gpu {
             .map_err(RenderError::NoAdapter)
     }
 
+    /// A device for one more worker thread beside the process's shared one: its own
+    /// device where the driver keeps devices apart, else the shared one.
+    ///
+    /// Mesa's GL devices in one process share one llvmpipe screen (EGL gives every
+    /// caller the same display for the same platform), and two GL contexts drawing from
+    /// two threads at once crashed batches now and then, always at one instruction of
+    /// `swrast_dri.so` (a walk of a list of resource blocks: llvmpipe's check whether a
+    /// scene references a resource, read while another thread changes it). wgpu's GL
+    /// backend guards its context with a lock, so workers sharing one GL device take
+    /// turns on the driver. Vulkan devices (lavapipe included) each have their own
+    /// screen, queue and rasteriser threads, so each worker gets one of its own.
+    pub fn for_another_worker() -> Result<Arc<Gpu>, RenderError> {
+        let shared = Self::shared()?;
+        if shared.adapter_info.backend == wgpu::Backend::Gl {
+            log::info!("batch workers share the process's one GL device");
+            return Ok(shared);
+        }
+        Self::new().map(Arc::new)
+    }
+
     /// "name (backend, device type)".
     pub fn describe(&self) -> String {
         let i = &self.adapter_info;
