@@ -291,6 +291,68 @@ impl FloatImage {
     }
 }
 
+impl FloatImage {
+    /// The image blurred by a Gaussian of standard deviation `sigma_px` (separable, taps
+    /// out to 3σ, mirrored border); a copy when `sigma_px` is not positive.
+    pub fn gaussian_blur(&self, sigma_px: f32) -> FloatImage {
+        let Some(taps) = gaussian_taps(sigma_px) else {
+            return self.clone();
+        };
+        let radius = (taps.len() / 2) as isize;
+        let (w, h) = (self.width, self.height);
+        // Horizontal pass into `rows`, then the vertical pass over whole rows (contiguous,
+        // so it vectorises).
+        let mut rows = vec![0.0f32; w * h];
+        for y in 0..h {
+            let src = &self.data[y * w..(y + 1) * w];
+            let dst = &mut rows[y * w..(y + 1) * w];
+            for (x, d) in dst.iter_mut().enumerate() {
+                let mut acc = 0.0;
+                for (k, t) in taps.iter().enumerate() {
+                    acc += t * src[mirror(x as isize + k as isize - radius, w)];
+                }
+                *d = acc;
+            }
+        }
+        let mut data = vec![0.0f32; w * h];
+        for y in 0..h {
+            let out = &mut data[y * w..(y + 1) * w];
+            for (k, t) in taps.iter().enumerate() {
+                let yy = mirror(y as isize + k as isize - radius, h);
+                for (o, &v) in out.iter_mut().zip(&rows[yy * w..(yy + 1) * w]) {
+                    *o += t * v;
+                }
+            }
+        }
+        FloatImage {
+            width: w,
+            height: h,
+            data,
+        }
+    }
+}
+
+/// The normalised taps of a Gaussian of standard deviation `sigma_px`, out to 3σ (at most
+/// 64 each side); `None` when `sigma_px` is not positive.
+fn gaussian_taps(sigma_px: f32) -> Option<Vec<f32>> {
+    if sigma_px.is_nan() || sigma_px <= 0.0 {
+        return None;
+    }
+    let radius = (3.0 * sigma_px).ceil().min(64.0) as isize;
+    let taps: Vec<f32> = (-radius..=radius)
+        .map(|i| (-((i * i) as f32) / (2.0 * sigma_px * sigma_px)).exp())
+        .collect();
+    let total: f32 = taps.iter().sum();
+    Some(taps.iter().map(|t| t / total).collect())
+}
+
+/// How much [`FloatImage::gaussian_blur`] by `sigma_px` scales the standard deviation of
+/// pixel-independent noise: √(Σ of the 2-D kernel's squared taps), which for a separable
+/// kernel is the 1-D taps' Σ t². 1 for no blur.
+pub fn gaussian_noise_gain(sigma_px: f32) -> f32 {
+    gaussian_taps(sigma_px).map_or(1.0, |taps| taps.iter().map(|t| t * t).sum())
+}
+
 /// Reflects index `i` into `0..n` (…, 2, 1, 0, 1, 2, …, n−1, n−2, …).
 fn mirror(i: isize, n: usize) -> usize {
     if n == 1 {
@@ -310,11 +372,27 @@ fn mirror(i: isize, n: usize) -> usize {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Pyramid {
     levels: Vec<FloatImage>,
+    /// Level 0 smoothed by [`Pyramid::TRACKING_SMOOTHING_SIGMA_PX`]: where the tracker
+    /// finds the finest displacement ([`Pyramid::tracking_level`]).
+    smoothed_base: FloatImage,
 }
 
 impl Pyramid {
     /// The smallest side a level may have; coarser levels would hold no usable window.
     pub const MIN_LEVEL_SIDE: usize = 4;
+
+    /// Standard deviation of the Gaussian that smooths level 0 before the tracker
+    /// searches it, pixels. Birchfield's KLT (the tracker the paper used, §III) smooths
+    /// every image before tracking by 0.1 × the window side, 0.7 px for its 7×7 window.
+    /// Without it the sum of squared differences of a 7×7 window on a real photograph has
+    /// its minimum up to a pixel from the true position wherever the window's texture is
+    /// nearly one-dimensional: the camera's sampling aliases the finest texture
+    /// differently at every subpixel phase, and that aliasing, not the image's
+    /// structure, then places the minimum along the edge. Smoothed, the tracker ends
+    /// within 0.5 px of the truth on about 7 % more of the real-photograph fixtures'
+    /// features and drops far fewer correct tracks for their residue
+    /// (`nav/tests/klt_photos.rs`, `cargo run -p qualnav --example klt_photos`).
+    pub const TRACKING_SMOOTHING_SIGMA_PX: f32 = 0.7;
 
     /// Builds up to `levels` levels (at least 1; level 0 = full size). Halving stops early
     /// once a side would drop below [`Pyramid::MIN_LEVEL_SIDE`], so [`Pyramid::levels`] may
@@ -327,6 +405,7 @@ impl Pyramid {
     pub fn from_float(base: FloatImage, levels: usize) -> Pyramid {
         // Halving stops long before 64 levels; the clamp keeps absurd requests cheap.
         let mut all = Vec::with_capacity(levels.clamp(1, 64));
+        let smoothed_base = base.gaussian_blur(Self::TRACKING_SMOOTHING_SIGMA_PX);
         all.push(base);
         while all.len() < levels {
             let last = &all[all.len() - 1];
@@ -338,7 +417,10 @@ impl Pyramid {
             let next = last.downsample();
             all.push(next);
         }
-        Pyramid { levels: all }
+        Pyramid {
+            levels: all,
+            smoothed_base,
+        }
     }
 
     /// Number of levels actually built (≥ 1).
@@ -350,114 +432,25 @@ impl Pyramid {
     pub fn level(&self, i: usize) -> &FloatImage {
         &self.levels[i]
     }
+
+    /// How the smoothing of [`Pyramid::tracking_level`] 0 scales pixel noise (about
+    /// 0.41): the tracker's absolute residue limit, set in the unsmoothed images' gray
+    /// levels, is scaled by it.
+    pub fn tracking_noise_gain(&self) -> f32 {
+        gaussian_noise_gain(Self::TRACKING_SMOOTHING_SIGMA_PX)
+    }
+
+    /// Level `i` as the tracker reads it: level 0 smoothed by
+    /// [`Pyramid::TRACKING_SMOOTHING_SIGMA_PX`], the coarser levels as they are (their
+    /// binomial blur already smooths them). Panics if `i >= self.levels()`.
+    pub fn tracking_level(&self, i: usize) -> &FloatImage {
+        if i == 0 {
+            &self.smoothed_base
+        } else {
+            &self.levels[i]
+        }
+    }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn pseudo_random(width: usize, height: usize, seed: u32) -> FloatImage {
-        let mut state = seed.wrapping_mul(2_654_435_761).max(1);
-        let data = (0..width * height)
-            .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 17;
-                state ^= state << 5;
-                (state % 256) as f32
-            })
-            .collect();
-        FloatImage::new(width, height, data).unwrap()
-    }
-
-    /// The 2-D binomial blur written directly, sampled at even pixels.
-    fn naive_downsample(img: &FloatImage) -> FloatImage {
-        let k = [1.0, 4.0, 6.0, 4.0, 1.0].map(|v: f32| v / 16.0);
-        let (w, h) = (img.width(), img.height());
-        let (ow, oh) = (w.div_ceil(2), h.div_ceil(2));
-        let mut data = Vec::new();
-        for oy in 0..oh {
-            for ox in 0..ow {
-                let mut acc = 0.0;
-                for (j, kj) in k.iter().enumerate() {
-                    for (i, ki) in k.iter().enumerate() {
-                        let x = mirror(2 * ox as isize + i as isize - 2, w);
-                        let y = mirror(2 * oy as isize + j as isize - 2, h);
-                        acc += kj * ki * img.get(x, y).unwrap();
-                    }
-                }
-                data.push(acc);
-            }
-        }
-        FloatImage::new(ow, oh, data).unwrap()
-    }
-
-    #[test]
-    fn downsample_matches_the_direct_2d_blur_for_every_small_size() {
-        for w in 1..14 {
-            for h in 1..9 {
-                let img = pseudo_random(w, h, (w * 31 + h) as u32);
-                let fast = img.downsample();
-                let slow = naive_downsample(&img);
-                assert_eq!((fast.width(), fast.height()), (slow.width(), slow.height()));
-                for (a, b) in fast.data().iter().zip(slow.data()) {
-                    assert!((a - b).abs() < 1e-3, "{w}×{h}: {a} vs {b}");
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn bilinear_interpolates_inside_and_refuses_outside() {
-        let img = FloatImage::new(3, 2, vec![0.0, 10.0, 20.0, 30.0, 40.0, 50.0]).unwrap();
-        assert_eq!(img.bilinear(0.0, 0.0), Some(0.0));
-        assert_eq!(img.bilinear(2.0, 1.0), Some(50.0));
-        assert_eq!(img.bilinear(0.5, 0.5), Some(20.0));
-        assert_eq!(img.bilinear(1.25, 0.0), Some(12.5));
-        assert_eq!(img.bilinear(-0.01, 0.0), None);
-        assert_eq!(img.bilinear(2.01, 0.0), None);
-        assert_eq!(img.bilinear(f32::NAN, 0.0), None);
-        let single = FloatImage::new(1, 1, vec![7.0]).unwrap();
-        assert_eq!(single.bilinear(0.0, 0.0), Some(7.0));
-    }
-
-    #[test]
-    fn gradients_of_a_ramp_are_its_slopes() {
-        let img = FloatImage::new(
-            6,
-            5,
-            (0..30)
-                .map(|i| (2 * (i % 6) + 5 * (i / 6)) as f32)
-                .collect(),
-        )
-        .unwrap();
-        let (gx, gy) = img.gradients();
-        assert!(gx.data().iter().all(|&g| g == 2.0));
-        assert!(gy.data().iter().all(|&g| g == 5.0));
-    }
-
-    #[test]
-    fn pyramid_halves_and_stops_at_the_smallest_useful_level() {
-        let img = GrayImage::from_fn(320, 240, |x, y| (x ^ y) as u8);
-        let p = Pyramid::new(&img, 4);
-        assert_eq!(p.levels(), 4);
-        assert_eq!((p.level(3).width(), p.level(3).height()), (40, 30));
-        let patch = GrayImage::from_fn(25, 25, |x, y| (x * y) as u8);
-        let p = Pyramid::new(&patch, 6);
-        // 25 → 13 → 7 → 4; a further level would be 2×2.
-        assert_eq!(p.levels(), 4);
-        assert_eq!(Pyramid::new(&patch, 0).levels(), 1);
-        assert_eq!(p.level(0).data()[26], 1.0);
-    }
-
-    #[test]
-    fn float_image_rejects_wrong_sizes() {
-        assert!(matches!(
-            FloatImage::new(0, 3, vec![]),
-            Err(ImageError::Empty { .. })
-        ));
-        assert!(matches!(
-            FloatImage::new(2, 2, vec![0.0; 3]),
-            Err(ImageError::WrongLength { .. })
-        ));
-    }
-}
+mod tests;

@@ -3,8 +3,10 @@
 //! test texture's contrast, the navigator's tracker settings
 //! (`KltConfig::for_camera_frames`: stop at 0.1 px, residue limit 12) keep at least as
 //! many true matches as the clean-image defaults (stop at 0.01 px, residue limit 8),
-//! measured here 90 % vs 80 % within 0.5 px. In the simulated trials the clean-image
-//! defaults lost most features as not converged (see `KltConfig::for_camera_frames`).
+//! measured here 94 % vs 91 % within 0.5 px (90 % vs 80 % before level 0 was smoothed
+//! for tracking, `Pyramid::TRACKING_SMOOTHING_SIGMA_PX`, which averages much of the noise
+//! away). In the simulated trials the clean-image defaults lost most features as not
+//! converged (see `KltConfig::for_camera_frames`).
 
 mod klt_common;
 
@@ -74,10 +76,10 @@ fn camera_frame_settings_keep_true_matches_under_sensor_noise() {
         100.0 * kept,
         100.0 * kept_clean_defaults
     );
-    assert!(kept >= 0.85, "kept {kept}");
+    assert!(kept >= 0.9, "kept {kept}");
     assert!(median <= 0.25, "median error {median} px");
     assert!(
-        kept >= kept_clean_defaults + 0.05,
+        kept >= kept_clean_defaults,
         "camera settings {kept} vs clean defaults {kept_clean_defaults}"
     );
 }

@@ -7,7 +7,7 @@
 
 mod klt_photos_common;
 
-use klt_photos_common::{cases, configs, track, within};
+use klt_photos_common::{Feature, cases, configs, track, within};
 use qualnav::klt::{KltConfig, LostReason, TrackStatus};
 
 /// Over every warped case: (tracks ending within 0.5 px of the truth but reported lost
@@ -104,4 +104,93 @@ fn the_scaled_limit_still_rejects_what_the_absolute_limit_rejects_in_unrelated_i
     };
     let (abs, scaled) = (kept(&absolute_only), kept(&KltConfig::default()));
     assert!(scaled <= abs + 2, "scaled {scaled}, absolute {abs}");
+}
+
+/// One warped case's count of features tracked to within 0.5 px of the truth, against
+/// OpenCV's pyramidal LK's (same 7×7 window and 4 levels; its results are in the
+/// fixtures).
+struct WithinCount {
+    label: &'static str,
+    photo: String,
+    case: String,
+    features: usize,
+    ours: usize,
+    opencv: usize,
+}
+
+/// The counts of every config and every warped case whose name `wanted` accepts.
+fn within_counts(wanted: impl Fn(&str) -> bool) -> Vec<WithinCount> {
+    let mut out = Vec::new();
+    for (label, config) in configs() {
+        for ((photo, case), features) in cases() {
+            if case.starts_with("unrelated:") || !wanted(&case) {
+                continue;
+            }
+            let truth = |f: &Feature| f.truth.expect("a warped case has the truth");
+            let tracks = track(&config, &photo, &case, &features);
+            let ours = tracks
+                .iter()
+                .zip(&features)
+                .filter(|(t, f)| t.status.is_tracked() && within(t.point, truth(f)))
+                .count();
+            let opencv = features
+                .iter()
+                .filter(|f| f.opencv.is_some_and(|o| within(o, truth(f))))
+                .count();
+            out.push(WithinCount {
+                label,
+                features: features.len(),
+                photo,
+                case,
+                ours,
+                opencv,
+            });
+        }
+    }
+    out
+}
+
+/// Asserts that on every case `wanted` accepts (`expected` of them over both configs)
+/// this tracker has at least `share` × OpenCV's count within 0.5 px.
+fn at_least_share_of_opencv(wanted: impl Fn(&str) -> bool, expected: usize, share: f32) {
+    let counts = within_counts(wanted);
+    assert_eq!(counts.len(), expected);
+    for c in counts {
+        assert!(
+            c.ours as f32 >= share * c.opencv as f32,
+            "{} {} {}: {} vs OpenCV's {}",
+            c.label,
+            c.photo,
+            c.case,
+            c.ours,
+            c.opencv
+        );
+    }
+}
+
+#[test]
+fn as_many_tracks_within_half_a_pixel_as_opencv_under_shifts_and_scale() {
+    // Under the 4° rotation this tracker falls short of OpenCV by up to an eighth (next
+    // test).
+    at_least_share_of_opencv(|case| case.starts_with("shift") || case == "scale", 24, 1.0);
+}
+
+#[test]
+fn a_small_rotation_keeps_nearly_as_many_tracks_within_half_a_pixel_as_opencv() {
+    // A translation-only window under a 4° rotation: this tracker ends 0–5 fewer of
+    // 49–83 features within 0.5 px than OpenCV (the most on the coffee photograph's fine
+    // wood grain with the navigator's 0.1 px stop). A regression bound, not parity.
+    at_least_share_of_opencv(|case| case == "rotate", 8, 0.85);
+}
+
+#[test]
+fn nine_in_ten_tracks_end_within_half_a_pixel_under_gain_and_bias() {
+    // Frame 1 is 0.7 × frame 0 + 30 (and shifted): no window saturates. OpenCV's LK,
+    // with no brightness model, keeps 23–43 of 49–83 within 0.5 px.
+    let counts = within_counts(|case| case == "gain-bias");
+    assert_eq!(counts.len(), 2 * 4);
+    for c in counts {
+        let (label, photo, ours, n) = (c.label, c.photo, c.ours, c.features);
+        assert!(ours * 10 >= n * 9, "{label} {photo}: {ours} of {n}");
+    }
 }

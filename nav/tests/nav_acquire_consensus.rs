@@ -215,12 +215,13 @@ fn old_misses_and_consensus_finds(
     old
 }
 
-/// Webcam-like noise (σ 6 gray levels) on texture of σ ≈ 9: the true matches correlate
-/// at about 0.65, below the strict 0.8, so the old acquisition finds (almost) none even
-/// from a start only a few pixels off, and stops.
+/// Webcam-like noise (σ 6 gray levels) on texture of σ ≈ 8: the true matches correlate
+/// at about 0.64, below the strict 0.8, so the old acquisition finds (almost) none even
+/// from a start only a few pixels off, and stops. (At σ ≈ 9 the tracker, which reads
+/// level 0 smoothed, brings a third of the patches home to where they pass 0.8.)
 #[test]
 fn noisy_fine_texture_is_acquired_below_the_strict_correlation() {
-    let old = old_misses_and_consensus_finds(9.0, 6.0, 1, (5, 2), 0.5);
+    let old = old_misses_and_consensus_finds(8.0, 6.0, 1, (5, 2), 0.5);
     assert_eq!(old.state, ReplayState::OccludedStopped);
 }
 

@@ -84,12 +84,20 @@ pub struct KltConfig {
     /// window exceeds the larger of this, intensity levels, and `max_relative_residue` ×
     /// the window's contrast. Default 8, a little under KLT's 10: with α and β free, a
     /// 7×7 window of smooth texture can fit a wrong place with a residue of 6–10, while
-    /// true matches of clean frames stay near 1 (`nav/tests/klt_robustness.rs`).
+    /// true matches of clean frames stay near 1 (`nav/tests/klt_robustness.rs`). It is
+    /// set in the gray levels of the images as they come; the residue is measured on the
+    /// smoothed level 0 the tracker reads ([`Pyramid::tracking_level`]), where pixel
+    /// noise is [`Pyramid::tracking_noise_gain`] (about 0.41) as strong, so the limit is
+    /// scaled by that gain (else noise-free wrong matches of low contrast, smoothed
+    /// alike, would pass it).
+    ///
+    /// [`Pyramid::tracking_level`]: crate::image::Pyramid::tracking_level
+    /// [`Pyramid::tracking_noise_gain`]: crate::image::Pyramid::tracking_noise_gain
     pub max_residue: f32,
     /// The residue limit's part that scales with the window: a feature is kept while its
     /// mean absolute residue is at most this multiple of the window's contrast — the
-    /// standard deviation of its window in the first image about the window's
-    /// best-fitting plane (even if that exceeds `max_residue`). A residue in gray levels
+    /// standard deviation of its window in the first image (smoothed, as tracked) about
+    /// the window's best-fitting plane (even if that exceeds `max_residue`). A residue in gray levels
     /// grows with the window's texture for a true match too (the resampling error of a
     /// subpixel shift, a small rotation or scale change is proportional to it), so an
     /// absolute limit alone rejects the strongest windows — the best features — first. A
@@ -240,11 +248,12 @@ pub struct Track {
     pub alpha: f32,
     /// Final bias β, intensity levels; 0 with [`Illumination::Constant`].
     pub beta: f32,
-    /// Mean absolute residue |I − (αJ + β)| over the final window, intensity levels
-    /// (0 when the tracker never got a full window to compare).
+    /// Mean absolute residue |I − (αJ + β)| over the final window of the smoothed level
+    /// 0, intensity levels (0 when the tracker never got a full window to compare).
     pub residue: f32,
     /// The window's contrast, intensity levels: the standard deviation of the feature's
-    /// window in the first image at full resolution about its best-fitting plane, which
+    /// window in the first image at full resolution (smoothed, as tracked) about its
+    /// best-fitting plane, which
     /// the residue limit scales with ([`KltConfig::max_relative_residue`]); 0 when the
     /// window was never sampled.
     pub contrast: f32,

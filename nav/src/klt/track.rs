@@ -7,7 +7,9 @@
 //! the two images, the full step is Δ and q ← q + Δ while the window in I stays at p. The
 //! windows are sampled bilinearly at subpixel positions; the gradients are central
 //! differences of the sampled (W+2)×(W+2) patch, so no gradient images are needed. Levels
-//! run coarse to fine; at level l a position is its level-0 position / 2^l.
+//! run coarse to fine; at level l a position is its level-0 position / 2^l. Level 0 is
+//! read smoothed, as Birchfield's KLT reads it ([`Pyramid::tracking_level`]): windows,
+//! residue and contrast are all of the smoothed images.
 
 use super::{Illumination, KltConfig, LostReason, Point, Track, TrackStatus};
 use crate::image::{FloatImage, Pyramid};
@@ -365,7 +367,7 @@ fn track_one<const N: usize>(
     for level in (0..levels).rev() {
         let scale = 0.5f32.powi(level as i32);
         let (px, py) = (p.x * scale, p.y * scale);
-        let (img_i, img_j) = (from.level(level), to.level(level));
+        let (img_i, img_j) = (from.tracking_level(level), to.tracking_level(level));
         let finest = level == 0;
         let outcome = 'level: {
             // A level smaller than the window (the top of a small patch's pyramid) would
@@ -457,9 +459,11 @@ fn track_one<const N: usize>(
                 return lost(point, LostReason::OutOfImage);
             }
             // The limit grows with the window's contrast (see `max_relative_residue`);
-            // NaN limits compare false and reject, as a NaN residue does.
+            // NaN limits compare false and reject, as a NaN residue does. The absolute
+            // limit is of the unsmoothed images' noise, which the smoothing scales down.
             let relative_limit = config.max_relative_residue * contrast;
-            let status = if residue <= config.max_residue || residue <= relative_limit {
+            let absolute_limit = config.max_residue * from.tracking_noise_gain();
+            let status = if residue <= absolute_limit || residue <= relative_limit {
                 TrackStatus::Tracked
             } else {
                 TrackStatus::Lost(LostReason::LargeResidue)
