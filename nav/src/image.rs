@@ -300,18 +300,28 @@ impl FloatImage {
         };
         let radius = (taps.len() / 2) as isize;
         let (w, h) = (self.width, self.height);
-        // Horizontal pass into `rows`, then the vertical pass over whole rows (contiguous,
-        // so it vectorises).
+        // Horizontal pass into `rows`, then the vertical pass over whole rows. Both add
+        // the taps in one order, from 0, so every pixel's sum is the same expression;
+        // in the interior the horizontal pass adds each tap to a run of pixels at once
+        // (contiguous, so it vectorises), and only the border pixels mirror.
+        let r = radius as usize;
         let mut rows = vec![0.0f32; w * h];
         for y in 0..h {
             let src = &self.data[y * w..(y + 1) * w];
             let dst = &mut rows[y * w..(y + 1) * w];
-            for (x, d) in dst.iter_mut().enumerate() {
+            let interior = if w > 2 * r { r..w - r } else { 0..0 };
+            for (k, t) in taps.iter().enumerate().filter(|_| !interior.is_empty()) {
+                let shifted = &src[interior.start + k - r..interior.end + k - r];
+                for (d, &v) in dst[interior.clone()].iter_mut().zip(shifted) {
+                    *d += t * v;
+                }
+            }
+            for x in (0..w).filter(|x| !interior.contains(x)) {
                 let mut acc = 0.0;
                 for (k, t) in taps.iter().enumerate() {
                     acc += t * src[mirror(x as isize + k as isize - radius, w)];
                 }
-                *d = acc;
+                dst[x] = acc;
             }
         }
         let mut data = vec![0.0f32; w * h];

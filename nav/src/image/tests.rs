@@ -116,6 +116,39 @@ fn gaussian_blur_keeps_flat_images_and_spreads_an_impulse_by_sigma() {
 }
 
 #[test]
+fn gaussian_blur_is_the_direct_sum_bit_for_bit_at_every_size() {
+    // The interior's vectorised pass must add the same terms in the same order as the
+    // direct sum with mirrored indices: the tracker's results may not depend on it.
+    for (w, h) in [(1, 1), (2, 5), (5, 3), (6, 6), (7, 9), (25, 25), (64, 17)] {
+        let img = pseudo_random(w, h, (w * 31 + h) as u32);
+        for sigma in [0.7, 1.3] {
+            let taps = gaussian_taps(sigma).unwrap();
+            let r = (taps.len() / 2) as isize;
+            let tap_sum = |f: &dyn Fn(isize) -> f32| {
+                let mut acc = 0.0;
+                for (k, t) in taps.iter().enumerate() {
+                    acc += t * f(k as isize - r);
+                }
+                acc
+            };
+            let rows: Vec<f32> = (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as isize, i / w);
+                    tap_sum(&|d| img.data[y * w + mirror(x + d, w)])
+                })
+                .collect();
+            let direct: Vec<f32> = (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, (i / w) as isize);
+                    tap_sum(&|d| rows[mirror(y + d, h) * w + x])
+                })
+                .collect();
+            assert_eq!(img.gaussian_blur(sigma).data, direct, "{w}×{h}, σ {sigma}");
+        }
+    }
+}
+
+#[test]
 fn the_noise_gain_is_how_much_the_blur_shrinks_pixel_noise() {
     let noise = pseudo_random(200, 200, 3);
     let sd = |img: &FloatImage| {
