@@ -310,13 +310,15 @@ impl FloatImage {
             let src = &self.data[y * w..(y + 1) * w];
             let dst = &mut rows[y * w..(y + 1) * w];
             let interior = if w > 2 * r { r..w - r } else { 0..0 };
-            for (k, t) in taps.iter().enumerate().filter(|_| !interior.is_empty()) {
-                let shifted = &src[interior.start + k - r..interior.end + k - r];
-                for (d, &v) in dst[interior.clone()].iter_mut().zip(shifted) {
-                    *d += t * v;
+            if !interior.is_empty() {
+                for (k, t) in taps.iter().enumerate() {
+                    let shifted = &src[interior.start + k - r..interior.end + k - r];
+                    for (d, &v) in dst[interior.clone()].iter_mut().zip(shifted) {
+                        *d += t * v;
+                    }
                 }
             }
-            for x in (0..w).filter(|x| !interior.contains(x)) {
+            for x in (0..interior.start).chain(interior.end..w) {
                 let mut acc = 0.0;
                 for (k, t) in taps.iter().enumerate() {
                     acc += t * src[mirror(x as isize + k as isize - radius, w)];
@@ -445,9 +447,10 @@ impl Pyramid {
 
     /// How the smoothing of [`Pyramid::tracking_level`] 0 scales pixel noise (about
     /// 0.41): the tracker's absolute residue limit, set in the unsmoothed images' gray
-    /// levels, is scaled by it.
+    /// levels, is scaled by it. Computed once per process (the tracker asks per feature).
     pub fn tracking_noise_gain(&self) -> f32 {
-        gaussian_noise_gain(Self::TRACKING_SMOOTHING_SIGMA_PX)
+        static GAIN: std::sync::OnceLock<f32> = std::sync::OnceLock::new();
+        *GAIN.get_or_init(|| gaussian_noise_gain(Self::TRACKING_SMOOTHING_SIGMA_PX))
     }
 
     /// Level `i` as the tracker reads it: level 0 smoothed by
