@@ -9,6 +9,7 @@
 //! - [`charts`]: every figure's drawing, with `plotters` and a bundled font: the
 //!   parameter-sweep charts (success rate, heatmap, error spread) and the line and dot
 //!   panels of the trial figures.
+//! - [`exposure`]: the frames' brightness and contrast, teaching and replaying (dusk).
 //! - [`census`]: what the features lay on (ground, structure, vegetation, occluder,
 //!   sky), and the replay's features found off their taught place.
 //! - [`report`]: per-trial files, plots and the summary table, written atomically.
@@ -19,6 +20,7 @@
 
 pub mod census;
 pub mod charts;
+pub mod exposure;
 pub mod metrics;
 pub mod progress;
 #[cfg(feature = "rerun")]

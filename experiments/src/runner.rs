@@ -34,6 +34,7 @@ use qualnav_sim::timing::{TimedCamera, TimedRenderer};
 use serde::Serialize;
 
 use crate::census::{CensusTally, FeatureCensus};
+use crate::exposure::{ExposureLog, ExposureSummary, GainMeter};
 use crate::metrics::{ErrorSample, PathMetrics, PoseSample, path_metrics, thin};
 pub use crate::progress::Progress;
 use crate::progress::teach_duration_s;
@@ -104,6 +105,8 @@ pub struct TeachSummary {
     pub sim_time_s: f64,
     /// Features kept per segment, mean.
     pub mean_features: f64,
+    /// The frames' brightness and contrast.
+    pub exposure: ExposureSummary,
 }
 
 /// Replay summary.
@@ -118,6 +121,8 @@ pub struct ReplaySummary {
     pub stops: usize,
     pub sim_time_s: f64,
     pub sim_time_limit_s: f64,
+    /// The frames' brightness and contrast (`last`: where the replay ended).
+    pub exposure: ExposureSummary,
 }
 
 /// One tracked feature of a replay frame, as the plots of Fig. 8 need it.
@@ -342,6 +347,8 @@ pub fn run_trial_on(
         .to_degrees();
     let render_time = Rc::new(Cell::new(Duration::ZERO));
     let camera_time = Rc::new(Cell::new(Duration::ZERO));
+    // The analog gain of the frame just rendered (the dusk failure's noise).
+    let gain = Rc::new(Cell::new(1.0));
     let mut loops = Duration::ZERO;
 
     // --- Teach ---
@@ -374,16 +381,23 @@ pub fn run_trial_on(
     let census = Census::new(scene, &camera_model)?;
     let mut tally = CensusTally::new(census, spec.nav.teach.klt.window);
     let adapter = gpu.describe();
-    let (shared, camera, _base, _clock) =
-        seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));
+    let (shared, camera, _base, _clock) = seam::bodies(
+        sim,
+        Box::new(TimedRenderer(
+            GainMeter(renderer, gain.clone()),
+            render_time.clone(),
+        )),
+    );
     let mut camera = TimedCamera(camera, camera_time.clone());
     let mut teach_frames = 0u64;
+    let mut teach_exposure = ExposureLog::default();
     let t = Instant::now();
     let route = teach_loop(
         &mut camera,
         Teacher::new(spec.nav.teach.clone())?,
         |frame, step| {
             teach_frames += 1;
+            teach_exposure.frame(&frame.image, gain.get());
             // The physics stands at this frame's exposure until the next frame is asked for.
             let truth = shared.borrow().ground_truth();
             tally.teach_frame(&truth.world_from_robot, frame.time_s, step);
@@ -435,6 +449,7 @@ pub fn run_trial_on(
                 .sum::<usize>() as f64
                 / route.segments.len() as f64
         },
+        exposure: teach_exposure.summary(),
     };
 
     // --- Replay --- from the start, moved sideways and turned by the perturbation.
@@ -455,8 +470,13 @@ pub fn run_trial_on(
     )?;
     let mut renderer = Renderer::with_gpu(gpu.clone(), scene, &camera_model)?;
     renderer.set_lighting_delay_s(spec.replay.lighting_delay_s);
-    let (shared, camera, mut base, _clock) =
-        seam::bodies(sim, Box::new(TimedRenderer(renderer, render_time.clone())));
+    let (shared, camera, mut base, _clock) = seam::bodies(
+        sim,
+        Box::new(TimedRenderer(
+            GainMeter(renderer, gain.clone()),
+            render_time.clone(),
+        )),
+    );
     let mut camera = TimedCamera(camera, camera_time.clone());
     let mut replay_config = spec.replay_config();
     // The simulated person's odometry: how the robot moved in each taught segment.
@@ -466,12 +486,14 @@ pub fn run_trial_on(
     let mut decisions = Vec::new();
     let mut stops = 0usize;
     let mut last_state = ReplayState::Driving;
+    let mut replay_exposure = ExposureLog::default();
     let t = Instant::now();
     let outcome = replay_loop(&mut camera, &mut base, &mut replayer, |frame, d| {
         if d.state == ReplayState::OccludedStopped && last_state != ReplayState::OccludedStopped {
             stops += 1;
         }
         last_state = d.state;
+        replay_exposure.frame(&frame.image, gain.get());
         let truth = shared.borrow().ground_truth();
         tally.replay_frame(&truth.world_from_robot, frame.time_s, d);
         observer.replay_frame(frame, d, &truth);
@@ -549,6 +571,7 @@ pub fn run_trial_on(
             stops,
             sim_time_s: replay_time_s,
             sim_time_limit_s: limit_s,
+            exposure: replay_exposure.summary(),
         },
         metrics,
         wall: WallTime {

@@ -11,12 +11,14 @@
 //!
 //! - `trial`: one trial's directory ([`write_trial`], [`trial_md`], the CSVs).
 //! - `figures`: Figs. 5, 6/9, 8 and the error plot, drawn with [`crate::charts::xy`].
+//! - `loss`: how a lost replay was lost, from its decisions ([`loss_account`]).
 //! - `summary`: the batch's table ([`summary_md`]).
 //! - `seeds`: the across-seeds table ([`seeds_md`]).
 
 use std::path::PathBuf;
 
 mod figures;
+mod loss;
 mod markdown;
 mod seeds;
 mod summary;
@@ -26,6 +28,7 @@ pub use figures::{
     FIG8_PANEL, TOP_VIEW, error_figure, features_figure, fig8_locations, fig8_segments, mse_figure,
     mse_series, top_view_figure,
 };
+pub use loss::{LossAccount, loss_account};
 pub(crate) use seeds::median_and_p90;
 pub use seeds::{SeedRuns, seeds_md};
 pub use summary::{SummaryRow, summary_md};

@@ -96,6 +96,7 @@ fn synthetic(segments: usize) -> TrialResult {
             segments,
             sim_time_s: 1.0,
             mean_features: 3.0,
+            exposure: Default::default(),
         },
         replay: ReplaySummary {
             outcome: Outcome::Finished,
@@ -105,6 +106,7 @@ fn synthetic(segments: usize) -> TrialResult {
             stops: 0,
             sim_time_s: 1.0,
             sim_time_limit_s: 10.0,
+            exposure: Default::default(),
         },
         metrics,
         wall: WallTime::default(),

@@ -9,7 +9,9 @@ use serde::Serialize;
 
 use super::ReportError;
 use super::figures::{error_figure, features_figure, fig8_segments, mse_figure, top_view_figure};
+use super::loss::loss_account;
 use super::markdown::{opt, share};
+use crate::exposure::ImageStats;
 use crate::metrics::{ErrorSample, PoseSample};
 use crate::runner::TrialResult;
 
@@ -167,6 +169,14 @@ pub fn write_trial_with_recording(
     Ok(written)
 }
 
+/// "mean / contrast / gain×" of one frame's (or a median's) statistics.
+fn stats(s: &ImageStats) -> String {
+    format!(
+        "{:.0} / {:.1} / {:.1}×",
+        s.mean_gray, s.rms_contrast, s.analog_gain
+    )
+}
+
 /// The trial's own `summary.md`: its numbers beside the paper's, its plots, and the Rerun
 /// recording when one was written.
 pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
@@ -222,11 +232,25 @@ pub fn trial_md(r: &TrialResult, recording: Option<&Path>) -> String {
         "| features stored per taught segment, mean | — | {:.1} |",
         r.teach.mean_features
     );
+    // The lack of contrast of the paper's dusk failure (§V-B): teaching's frames against
+    // the replay's, and where the replay ended.
+    let (te, re) = (&r.teach.exposure, &r.replay.exposure);
+    let _ = writeln!(
+        s,
+        "| frame mean gray / RMS contrast / sensor gain (noise ×), medians: teach → replay \
+         (replay's last frame) | — | {} → {} ({}) |",
+        stats(&te.median),
+        stats(&re.median),
+        stats(&re.last)
+    );
     let _ = writeln!(
         s,
         "| frames teach + replay | — | {} + {} |\n",
         r.teach.frames, r.replay.frames
     );
+    if let Some(loss) = loss_account(&r.decisions) {
+        let _ = writeln!(s, "{}\n", loss.sentence(r.replay.segments));
+    }
     s.push_str("## Paths (Figs. 6, 9)\n\n![top view](trajectory.png)\n\n![error vs distance](error.png)\n\n");
     s.push_str(
         "## Milestones (Fig. 5)\n\nMSE of the tracked features' x-coordinates against the milestone \
