@@ -105,7 +105,7 @@ pub struct TeachSummary {
     pub sim_time_s: f64,
     /// Features kept per segment, mean.
     pub mean_features: f64,
-    /// The frames' brightness and contrast.
+    /// The frames' brightness, contrast and sensor gain.
     pub exposure: ExposureSummary,
 }
 
@@ -121,7 +121,7 @@ pub struct ReplaySummary {
     pub stops: usize,
     pub sim_time_s: f64,
     pub sim_time_limit_s: f64,
-    /// The frames' brightness and contrast (`last`: where the replay ended).
+    /// The frames' brightness, contrast and sensor gain (`last`: where the replay ended).
     pub exposure: ExposureSummary,
 }
 
