@@ -16,6 +16,8 @@ use qualnav_sim::render::Renderer;
 use qualnav_sim::seam::FrameSource;
 use serde::Serialize;
 
+use crate::report::median_and_p90;
+
 /// One frame's (or a run's median) brightness, contrast and gain; gray levels 0–255.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct ImageStats {
@@ -94,13 +96,7 @@ impl ExposureLog {
     /// The medians and the last frame (all zero when no frame came).
     pub fn summary(&self) -> ExposureSummary {
         let median_of = |value: fn(&ImageStats) -> f64| {
-            let mut v: Vec<f64> = self.frames.iter().map(value).collect();
-            v.sort_by(f64::total_cmp);
-            match v.len() {
-                0 => 0.0,
-                n if n % 2 == 1 => v[n / 2],
-                n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-            }
+            median_and_p90(self.frames.iter().map(value).collect()).map_or(0.0, |(m, _)| m)
         };
         ExposureSummary {
             median: ImageStats {

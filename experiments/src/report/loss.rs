@@ -4,6 +4,8 @@
 //! summary says this in a sentence, so a reader sees the paper's reasons for failure
 //! (§V: too few features at dusk or at a bare corner) without opening the CSV.
 
+use qualnav::replay::ReplayState;
+
 use crate::runner::DecisionRow;
 
 /// How the replay was lost.
@@ -20,8 +22,10 @@ pub struct LossAccount {
     pub stopped_s: f64,
 }
 
-const STOPPED: &str = "occluded_stopped";
-const LOST: &str = "lost";
+// `DecisionRow::state` holds `ReplayState::as_str`.
+const DRIVING: &str = ReplayState::Driving.as_str();
+const STOPPED: &str = ReplayState::OccludedStopped.as_str();
+const LOST: &str = ReplayState::Lost.as_str();
 
 /// The account of a replay whose last decision is `lost`; `None` for any other.
 pub fn loss_account(decisions: &[DecisionRow]) -> Option<LossAccount> {
@@ -33,7 +37,7 @@ pub fn loss_account(decisions: &[DecisionRow]) -> Option<LossAccount> {
     let tracked_before_stop = first_stopped
         .checked_sub(1)
         .map(|i| &decisions[i])
-        .filter(|d| d.segment == last.segment && d.state == "driving")
+        .filter(|d| d.segment == last.segment && d.state == DRIVING)
         .map(|d| d.tracked);
     Some(LossAccount {
         segment: last.segment,
@@ -90,11 +94,11 @@ mod tests {
     #[test]
     fn features_falling_away_while_driving_are_told_with_the_count_before() {
         let log = [
-            row(0, 3, "driving", 9),
+            row(0, 3, DRIVING, 9),
             // An earlier stop it recovered from does not count.
             row(1, 3, STOPPED, 0),
-            row(2, 3, "driving", 7),
-            row(3, 3, "driving", 5),
+            row(2, 3, DRIVING, 7),
+            row(3, 3, DRIVING, 5),
             row(4, 3, STOPPED, 0),
             row(5, 3, STOPPED, 0),
             row(8, 3, LOST, 0),
@@ -114,7 +118,7 @@ mod tests {
     #[test]
     fn a_start_not_found_is_told_as_such() {
         let log = [
-            row(0, 3, "driving", 9),
+            row(0, 3, DRIVING, 9),
             row(1, 4, STOPPED, 0),
             row(2, 4, LOST, 0),
         ];
@@ -129,8 +133,11 @@ mod tests {
     #[test]
     fn only_a_lost_replay_has_an_account() {
         assert_eq!(loss_account(&[]), None);
-        assert_eq!(loss_account(&[row(0, 0, "driving", 9)]), None);
-        assert_eq!(loss_account(&[row(0, 0, "finished", 9)]), None);
+        assert_eq!(loss_account(&[row(0, 0, DRIVING, 9)]), None);
+        assert_eq!(
+            loss_account(&[row(0, 0, ReplayState::Finished.as_str(), 9)]),
+            None
+        );
         // Timed out while stopped: not lost.
         assert_eq!(loss_account(&[row(0, 0, STOPPED, 0)]), None);
     }

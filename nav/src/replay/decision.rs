@@ -23,7 +23,7 @@ pub enum ReplayState {
 
 impl ReplayState {
     /// A short lower-case name (`driving`, ...), as written to decision logs.
-    pub fn as_str(&self) -> &'static str {
+    pub const fn as_str(&self) -> &'static str {
         match self {
             ReplayState::Driving => "driving",
             ReplayState::OccludedStopped => "occluded_stopped",
