@@ -71,6 +71,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     staged.commit()
 }
 
+/// Creates `dir` and its missing parents, for writers that make subdirectories of a
+/// [`StagedDir`]: refused once a signal handler is removing this process's temporaries,
+/// so a staged directory just removed is never made again.
+pub fn create_dir_all(dir: &Path) -> Result<(), WriteError> {
+    temps::guarded(|_| std::fs::create_dir_all(dir)).map_err(WriteError::io(dir, "create it"))
+}
+
 /// Checks that `dir` is a directory that accepts new files, or does not exist yet but
 /// could be created (its nearest existing ancestor is a writable directory).
 pub fn check_writable_dir(dir: &Path) -> Result<(), WriteError> {
@@ -131,13 +138,16 @@ impl Staged {
             });
         }
         let tmp = dir.join(format!(".{name}{TEMP_MARKER}{}", std::process::id()));
-        let file = OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .open(&tmp)
-            .map_err(WriteError::io(given, "create a temporary file beside it"))?;
-        temps::register(&tmp);
+        let file = temps::guarded(|registry| {
+            let file = OpenOptions::new()
+                .write(true)
+                .create(true)
+                .truncate(true)
+                .open(&tmp)?;
+            registry.register(&tmp);
+            Ok(file)
+        })
+        .map_err(WriteError::io(given, "create a temporary file beside it"))?;
         Ok(Staged {
             given: given.to_path_buf(),
             target,
@@ -166,8 +176,12 @@ impl Staged {
         drop(file);
         // The target may have been replaced by something else since `begin`.
         resolve(&self.given)?;
-        std::fs::rename(&self.tmp, &self.target).map_err(WriteError::io(&given, "rename"))?;
-        temps::unregister(&self.tmp);
+        temps::guarded(|registry| {
+            std::fs::rename(&self.tmp, &self.target)?;
+            registry.unregister(&self.tmp);
+            Ok(())
+        })
+        .map_err(WriteError::io(&given, "rename"))?;
         self.tmp = PathBuf::new();
         sync_dir(parent_dir(&self.target));
         Ok(())

@@ -38,11 +38,15 @@ impl StagedDir {
             std::fs::remove_dir_all(&tmp)
                 .map_err(WriteError::io(target, "clear an old temporary directory"))?;
         }
-        std::fs::create_dir(&tmp).map_err(WriteError::io(
+        temps::guarded(|registry| {
+            std::fs::create_dir(&tmp)?;
+            registry.register(&tmp);
+            Ok(())
+        })
+        .map_err(WriteError::io(
             target,
             "create a temporary directory beside it",
         ))?;
-        temps::register(&tmp);
         Ok(StagedDir {
             target: target.to_path_buf(),
             tmp,
@@ -66,16 +70,24 @@ impl StagedDir {
             std::process::id()
         ));
         let had_previous = self.target.is_dir();
-        if had_previous {
-            temps::register(&old);
-            std::fs::rename(&self.target, &old).map_err(WriteError::io(
-                &self.target,
-                "move the previous results aside",
-            ))?;
-        }
-        std::fs::rename(&self.tmp, &self.target)
-            .map_err(WriteError::io(&self.target, "move the results into place"))?;
-        temps::unregister(&self.tmp);
+        // Both renames under the guard: a signal handler removing the temporary while
+        // it is renamed could leave a half-emptied directory under the target's name.
+        temps::guarded(|registry| {
+            if had_previous {
+                registry.register(&old);
+                std::fs::rename(&self.target, &old)
+                    .map_err(|e| io_context(e, "move the previous results aside"))?;
+            }
+            if let Err(e) = std::fs::rename(&self.tmp, &self.target) {
+                if had_previous && std::fs::rename(&old, &self.target).is_ok() {
+                    registry.unregister(&old);
+                }
+                return Err(io_context(e, "move the results into place"));
+            }
+            registry.unregister(&self.tmp);
+            Ok(())
+        })
+        .map_err(WriteError::io(&self.target, "commit"))?;
         self.tmp = PathBuf::new();
         sync_dir(&parent);
         if had_previous {
@@ -93,4 +105,9 @@ impl Drop for StagedDir {
             temps::unregister(&self.tmp);
         }
     }
+}
+
+/// `error` with what was being done when it happened, for the one message a commit gives.
+fn io_context(error: std::io::Error, action: &str) -> std::io::Error {
+    std::io::Error::new(error.kind(), format!("{action}: {error}"))
 }

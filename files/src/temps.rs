@@ -4,39 +4,90 @@
 //! while it exists, so that a Ctrl-C or SIGTERM handler can remove them all
 //! ([`remove_live_temps`]) before the process exits; a `kill -9` leaves them behind for
 //! [`remove_stale_temps`], which the next run into the same directory calls.
+//!
+//! The handler runs on its own thread while the writers go on, so every step that
+//! creates, renames or fills in a temporary's place runs under the registry's lock
+//! ([`guarded`]) and is refused once removal has begun: otherwise a writer could
+//! recreate a directory the handler has just removed, or rename a half-removed
+//! directory into place.
 
 use std::collections::BTreeSet;
+use std::io;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Mutex, MutexGuard};
+use std::time::Duration;
 
 use crate::TEMP_MARKER;
 
-static LIVE: Mutex<BTreeSet<PathBuf>> = Mutex::new(BTreeSet::new());
+/// The temporaries alive now, and whether a signal handler has begun removing them.
+pub(crate) struct Registry {
+    live: BTreeSet<PathBuf>,
+    stopping: bool,
+}
 
-pub(crate) fn register(path: &Path) {
-    LIVE.lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .insert(path.to_path_buf());
+impl Registry {
+    pub(crate) fn register(&mut self, path: &Path) {
+        self.live.insert(path.to_path_buf());
+    }
+
+    pub(crate) fn unregister(&mut self, path: &Path) {
+        self.live.remove(path);
+    }
+}
+
+static REGISTRY: Mutex<Registry> = Mutex::new(Registry {
+    live: BTreeSet::new(),
+    stopping: false,
+});
+
+fn lock() -> MutexGuard<'static, Registry> {
+    REGISTRY.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Runs `step` so that it never overlaps [`remove_live_temps`]; once removal has begun
+/// the step is refused with [`io::ErrorKind::Interrupted`] and nothing is created.
+pub(crate) fn guarded<T>(step: impl FnOnce(&mut Registry) -> io::Result<T>) -> io::Result<T> {
+    let mut registry = lock();
+    if registry.stopping {
+        return Err(io::Error::new(
+            io::ErrorKind::Interrupted,
+            "the process is stopping on a signal",
+        ));
+    }
+    step(&mut registry)
 }
 
 pub(crate) fn unregister(path: &Path) {
-    LIVE.lock().unwrap_or_else(|e| e.into_inner()).remove(path);
+    lock().unregister(path);
 }
 
 /// Removes every temporary file and directory this process has open for writing, for a
-/// signal handler to call before it exits. Writers whose temporary disappears fail, and
-/// nothing is ever renamed into place afterwards. Returns how many were removed.
+/// signal handler to call before it exits. From then on no temporary can be created
+/// or committed in this process: writers whose temporary disappears fail, and nothing
+/// is ever renamed into place afterwards. Returns how many were removed.
 pub fn remove_live_temps() -> usize {
-    let live = std::mem::take(&mut *LIVE.lock().unwrap_or_else(|e| e.into_inner()));
+    let mut registry = lock();
+    registry.stopping = true;
+    let live = std::mem::take(&mut registry.live);
+    // The lock is held until every removal is done, so no guarded step runs meanwhile.
     live.iter().filter(|p| remove_any(p)).count()
 }
 
 fn remove_any(path: &Path) -> bool {
-    match std::fs::symlink_metadata(path) {
-        Ok(meta) if meta.is_dir() => std::fs::remove_dir_all(path).is_ok(),
-        Ok(_) => std::fs::remove_file(path).is_ok(),
-        Err(_) => false,
+    // A writer outside the guard (a plain file written into a staged directory) can add
+    // an entry while the directory is being emptied; a few retries outlast it.
+    for _ in 0..20 {
+        let removed = match std::fs::symlink_metadata(path) {
+            Ok(meta) if meta.is_dir() => std::fs::remove_dir_all(path),
+            Ok(_) => std::fs::remove_file(path),
+            Err(_) => return false,
+        };
+        if removed.is_ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(5));
     }
+    false
 }
 
 /// Removes the temporary files and directories in `dir` that a killed qualnav process

@@ -4,7 +4,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use qualnav_files::{Staged, StagedDir, remove_live_temps};
+use qualnav_files::{Staged, StagedDir, create_dir_all, remove_live_temps};
 
 fn names(dir: &Path) -> Vec<String> {
     std::fs::read_dir(dir)
@@ -20,7 +20,14 @@ fn live_temporaries_are_removed_on_request_and_never_land() {
     staged.file().write_all(b"partial").unwrap();
     let run = StagedDir::begin(&dir.path().join("run")).unwrap();
     std::fs::write(run.path().join("x"), b"").unwrap();
+    let inside = run.path().join("plots");
     assert_eq!(remove_live_temps(), 2);
+    assert!(names(dir.path()).is_empty());
+    // A writer that goes on after the handler has begun cannot make the removed
+    // staging directory again, nor start a new temporary.
+    assert!(create_dir_all(&inside).is_err());
+    assert!(Staged::begin(&dir.path().join("b.png")).is_err());
+    assert!(StagedDir::begin(&dir.path().join("other")).is_err());
     assert!(names(dir.path()).is_empty());
     assert!(staged.commit().is_err(), "a removed temporary never lands");
     assert!(run.commit().is_err());

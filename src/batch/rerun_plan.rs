@@ -110,7 +110,8 @@ pub(super) fn record_trial(
 ) -> anyhow::Result<(TrialResult, Option<PathBuf>)> {
     use qualnav_experiments::recording::Recorder;
     if plan.per_trial_file {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        // Through qualnav-files: `dir` may be a staging directory a Ctrl-C just removed.
+        qualnav_files::create_dir_all(dir)?;
     }
     let options = plan.options(Some(dir));
     let file = options.file.clone();

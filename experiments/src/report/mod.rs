@@ -37,12 +37,6 @@ pub use trial::{trial_md, write_png, write_trial, write_trial_with_recording};
 /// Why results could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
     #[error("{path}: encoding: {message}")]
     Encode { path: PathBuf, message: String },
     #[error(transparent)]

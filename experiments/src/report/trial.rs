@@ -139,10 +139,7 @@ pub fn write_trial_with_recording(
         message: e.to_string(),
     })?;
     // `write_atomic` wants the directory to exist; a trial's directory is ours to make.
-    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
-        path: dir.to_path_buf(),
-        source,
-    })?;
+    qualnav_files::create_dir_all(dir)?;
     let p = dir.join("trajectory.csv");
     write_csv_atomic(&p, TRAJECTORY_HEADER, trajectory_rows(r))?;
     written.push(p);
