@@ -96,13 +96,16 @@ pub fn check_writable_dir(dir: &Path) -> Result<(), WriteError> {
         }
     }
     let test = probe.join(format!(".write-test{TEMP_MARKER}{}", std::process::id()));
-    OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&test)
-        .map_err(WriteError::io(dir, "create files in it"))?;
-    let _ = std::fs::remove_file(&test);
-    Ok(())
+    // Created and removed in one guarded step, so a Ctrl-C cannot exit between the two.
+    temps::guarded(|_| {
+        OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&test)?;
+        let _ = std::fs::remove_file(&test);
+        Ok(())
+    })
+    .map_err(WriteError::io(dir, "create files in it"))
 }
 
 /// A temporary file beside its target, for writers that stream (encoders, recorders).
