@@ -74,9 +74,9 @@ impl StagedDir {
         // it is renamed could leave a half-emptied directory under the target's name.
         temps::guarded(|registry| {
             if had_previous {
-                registry.register(&old);
                 std::fs::rename(&self.target, &old)
                     .map_err(|e| io_context(e, "move the previous results aside"))?;
+                registry.register(&old);
             }
             if let Err(e) = std::fs::rename(&self.tmp, &self.target) {
                 if had_previous && std::fs::rename(&old, &self.target).is_ok() {
