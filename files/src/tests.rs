@@ -159,3 +159,19 @@ fn a_dropped_staged_directory_leaves_the_previous_run() {
         Err(WriteError::NotADirectory { .. })
     ));
 }
+
+#[test]
+fn a_commit_that_cannot_move_the_results_in_puts_the_previous_run_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("trial");
+    std::fs::create_dir(&run).unwrap();
+    std::fs::write(run.join("metrics.json"), b"old").unwrap();
+    let staged = StagedDir::begin(&run).unwrap();
+    // The staging directory vanishes (as a signal handler removes it): the second
+    // rename fails after the first has set the previous run aside.
+    std::fs::remove_dir_all(staged.path()).unwrap();
+    let err = staged.commit().unwrap_err().to_string();
+    assert!(err.contains("move the results into place"), "{err}");
+    assert_eq!(std::fs::read(run.join("metrics.json")).unwrap(), b"old");
+    assert_eq!(names(dir.path()), ["trial"]);
+}
