@@ -70,24 +70,31 @@ pub fn remove_live_temps() -> usize {
     registry.stopping = true;
     let live = std::mem::take(&mut registry.live);
     // The lock is held until every removal is done, so no guarded step runs meanwhile.
-    live.iter().filter(|p| remove_any(p)).count()
+    live.iter().filter(|p| remove_live(p)).count()
 }
 
-fn remove_any(path: &Path) -> bool {
-    // A writer outside the guard (a plain file written into a staged directory) can add
-    // an entry while the directory is being emptied; a few retries outlast it.
+/// Removes a temporary whose writer may still be running: a writer outside the guard
+/// (a plain file written into a staged directory) can add an entry while the directory
+/// is being emptied, and a few retries outlast it.
+fn remove_live(path: &Path) -> bool {
     for _ in 0..20 {
-        let removed = match std::fs::symlink_metadata(path) {
-            Ok(meta) if meta.is_dir() => std::fs::remove_dir_all(path),
-            Ok(_) => std::fs::remove_file(path),
-            Err(_) => return false,
-        };
-        if removed.is_ok() {
-            return true;
+        match remove_any(path) {
+            Some(true) => return true,
+            None => return false,
+            Some(false) => std::thread::sleep(Duration::from_millis(5)),
         }
-        std::thread::sleep(Duration::from_millis(5));
     }
     false
+}
+
+/// Whether `path` was removed; `None` when there was nothing there.
+fn remove_any(path: &Path) -> Option<bool> {
+    let removed = match std::fs::symlink_metadata(path) {
+        Ok(meta) if meta.is_dir() => std::fs::remove_dir_all(path),
+        Ok(_) => std::fs::remove_file(path),
+        Err(_) => return None,
+    };
+    Some(removed.is_ok())
 }
 
 /// Removes the temporary files and directories in `dir` that a killed qualnav process
@@ -103,7 +110,7 @@ pub fn remove_stale_temps(dir: &Path) -> usize {
         let Some(pid) = name.to_str().and_then(temp_owner) else {
             continue;
         };
-        if !process_alive(pid) && remove_any(&entry.path()) {
+        if !process_alive(pid) && remove_any(&entry.path()) == Some(true) {
             removed += 1;
         }
     }

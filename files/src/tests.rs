@@ -123,12 +123,18 @@ fn stale_temporaries_of_dead_processes_are_removed_live_ones_kept() {
     assert!(live.exists() && other.exists());
 }
 
-#[test]
-fn a_staged_directory_replaces_the_previous_run_whole() {
+/// A directory holding a trial's previous run (`trial/metrics.json`, "old").
+fn previous_run() -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("trial");
     std::fs::create_dir(&run).unwrap();
     std::fs::write(run.join("metrics.json"), b"old").unwrap();
+    (dir, run)
+}
+
+#[test]
+fn a_staged_directory_replaces_the_previous_run_whole() {
+    let (dir, run) = previous_run();
     std::fs::write(run.join("only-in-old.csv"), b"old").unwrap();
     let staged = StagedDir::begin(&run).unwrap();
     write_atomic(&staged.path().join("metrics.json"), b"new").unwrap();
@@ -142,10 +148,7 @@ fn a_staged_directory_replaces_the_previous_run_whole() {
 
 #[test]
 fn a_dropped_staged_directory_leaves_the_previous_run() {
-    let dir = tempfile::tempdir().unwrap();
-    let run = dir.path().join("trial");
-    std::fs::create_dir(&run).unwrap();
-    std::fs::write(run.join("metrics.json"), b"old").unwrap();
+    let (dir, run) = previous_run();
     {
         let staged = StagedDir::begin(&run).unwrap();
         std::fs::write(staged.path().join("decisions.csv"), b"half").unwrap();
@@ -162,10 +165,7 @@ fn a_dropped_staged_directory_leaves_the_previous_run() {
 
 #[test]
 fn a_commit_that_cannot_move_the_results_in_puts_the_previous_run_back() {
-    let dir = tempfile::tempdir().unwrap();
-    let run = dir.path().join("trial");
-    std::fs::create_dir(&run).unwrap();
-    std::fs::write(run.join("metrics.json"), b"old").unwrap();
+    let (dir, run) = previous_run();
     let staged = StagedDir::begin(&run).unwrap();
     // The staging directory vanishes (as a signal handler removes it): the second
     // rename fails after the first has set the previous run aside.
