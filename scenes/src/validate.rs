@@ -193,6 +193,12 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         c.positive(&p.key("scale_m"), &[clouds.scale_m])?;
         c.finite(&p.key("velocity_mps"), &clouds.velocity_mps)?;
     }
+    if let Some(fill) = &scene.lighting.fill {
+        let p = light.key("fill");
+        c.finite(&p.key("azimuth_deg"), &[fill.azimuth_deg])?;
+        c.in_range(&p.key("elevation_deg"), fill.elevation_deg, 0.0, 90.0)?;
+        c.in_range(&p.key("intensity"), fill.intensity, 0.0, 100.0)?;
+    }
 
     if let Some(wind) = &scene.wind {
         let p = root.key("wind");

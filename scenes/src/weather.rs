@@ -161,6 +161,34 @@ pub struct Lighting {
     pub schedule: Vec<LightKey>,
     #[serde(default)]
     pub clouds: Option<Clouds>,
+    /// A light from one direction that casts no shadows (indoor lamps), unscheduled.
+    #[serde(default)]
+    pub fill: Option<Fill>,
+}
+
+/// Diffuse light from one direction that casts no shadows: the lamps of an indoor
+/// world. Lit by ambient light alone, every surface of one paint is as bright as any
+/// other whichever way it faces, so a room's corners and edges vanish; under real
+/// ceiling lamps a wall facing them is brighter than one turned away, the floor
+/// brighter than the ceiling, and those edges are what a tracker finds in a bare room.
+/// One direction for the whole world (the lamps' mean), no fall-off with distance, and
+/// no shadows (many lamps soften them away); constant over time.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Fill {
+    /// Direction *towards* the lamps: azimuth, degrees CCW from +x.
+    pub azimuth_deg: f64,
+    /// Direction towards the lamps: elevation above the horizon, degrees (0..=90).
+    pub elevation_deg: f64,
+    /// Irradiance on a surface facing the lamps, relative units (as `sun_intensity`).
+    pub intensity: f64,
+}
+
+impl Fill {
+    /// Unit vector towards the lamps, world frame.
+    pub fn direction(&self) -> [f64; 3] {
+        direction(self.azimuth_deg, self.elevation_deg)
+    }
 }
 
 impl Default for Lighting {
@@ -174,6 +202,7 @@ impl Default for Lighting {
             sky_intensity: k.sky_intensity,
             schedule: Vec::new(),
             clouds: None,
+            fill: None,
         }
     }
 }
@@ -246,10 +275,12 @@ fn lerp_key(a: &LightKey, b: &LightKey, f: f64, time_s: f64) -> LightKey {
 impl LightKey {
     /// Unit vector from the ground towards the sun, world frame.
     pub fn sun_direction(&self) -> [f64; 3] {
-        let (az, el) = (
-            self.sun_azimuth_deg.to_radians(),
-            self.sun_elevation_deg.to_radians(),
-        );
-        [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()]
+        direction(self.sun_azimuth_deg, self.sun_elevation_deg)
     }
+}
+
+/// Unit vector at azimuth `azimuth_deg` (CCW from +x) and elevation `elevation_deg`.
+fn direction(azimuth_deg: f64, elevation_deg: f64) -> [f64; 3] {
+    let (az, el) = (azimuth_deg.to_radians(), elevation_deg.to_radians());
+    [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()]
 }

@@ -236,6 +236,62 @@ fn out_of_range_light_is_rejected() {
 }
 
 #[test]
+fn fill_light_is_read_and_its_bad_values_are_rejected() {
+    let with = |fill: &str| {
+        GOOD.replace(
+            "sun_intensity = 0.9",
+            &format!("sun_intensity = 0.9\nfill = {{ {fill} }}"),
+        )
+    };
+    let s = Scene::from_toml_str(&with(
+        "azimuth_deg = 90, elevation_deg = 60, intensity = 0.3",
+    ))
+    .unwrap();
+    let fill = s.lighting.fill.expect("fill light");
+    let d = fill.direction();
+    assert!(d[0].abs() < 1e-12 && (d[1] - 0.5).abs() < 1e-12, "{d:?}");
+    assert!((d[2] - 60f64.to_radians().sin()).abs() < 1e-12, "{d:?}");
+    assert_eq!(fill.intensity, 0.3);
+    assert_eq!(Scene::from_toml_str(GOOD).unwrap().lighting.fill, None);
+
+    for (fill, field) in [
+        (
+            "azimuth_deg = 0, elevation_deg = -10, intensity = 0.3",
+            "elevation_deg",
+        ),
+        (
+            "azimuth_deg = 0, elevation_deg = 30, intensity = -1",
+            "intensity",
+        ),
+        (
+            "azimuth_deg = 0, elevation_deg = 30, intensity = 1e9",
+            "intensity",
+        ),
+    ] {
+        let text = with(fill);
+        let e = err(&text);
+        assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
+        assert_eq!(
+            e.field(),
+            Some(format!("lighting.fill.{field}").as_str()),
+            "{e}"
+        );
+        assert_eq!(e.line(), Some(line_with(&text, "fill = ")), "{e}");
+    }
+    // A missing or misspelt key is refused by name, not defaulted.
+    for fill in [
+        "azimuth_deg = 0, elevation_deg = 30",
+        "azimuth_deg = 0, elevation_deg = 30, intensity = 0.3, colour = 1",
+    ] {
+        let e = err(&with(fill));
+        assert!(
+            e.to_string().contains("intensity") || e.to_string().contains("colour"),
+            "{e}"
+        );
+    }
+}
+
+#[test]
 fn schedule_out_of_order_is_rejected() {
     let text = format!("{GOOD}\n[[lighting.schedule]]\ntime_s = 5\n").replace(
         "[[plane]]",

@@ -186,6 +186,28 @@ fn brighter_sun_and_ambient_raise_mean_gray_as_modelled() {
     }
 }
 
+/// The exact camera 12 m above the origin, looking straight down.
+fn overhead_camera() -> CameraModel {
+    CameraModel {
+        mount: Mount {
+            forward_m: 0.0,
+            left_m: 0.0,
+            height_m: 12.0,
+            pitch_down_deg: 90.0,
+        },
+        ..exact_camera(160, 120, 60.0)
+    }
+}
+
+/// The gray level where the ground point (x, y, 0) appears in `f`, seen by `cam`.
+fn ground_gray(cam: &CameraModel, f: &Frame, x: f64, y: f64) -> f64 {
+    let camera_from_world = cam.mount.robot_from_camera().inverse();
+    let [u, v] = cam
+        .project(camera_from_world.transform_point([x, y, 0.0]))
+        .unwrap();
+    gray_at(f, u, v)
+}
+
 #[test]
 fn shadow_falls_where_the_box_blocks_the_sun_and_nowhere_else() {
     // Camera 12 m up looking straight down; a 2 m tall box at the origin; sun due +x at
@@ -207,24 +229,10 @@ fn shadow_falls_where_the_box_blocks_the_sun_and_nowhere_else() {
         material = { texture = "plain", tint = [0.3, 0.3, 0.3] }
         "#,
     );
-    let cam = CameraModel {
-        mount: Mount {
-            forward_m: 0.0,
-            left_m: 0.0,
-            height_m: 12.0,
-            pitch_down_deg: 90.0,
-        },
-        ..exact_camera(160, 120, 60.0)
-    };
+    let cam = overhead_camera();
     let mut r = Renderer::new(&s, &cam).unwrap();
     let f = r.render(&Pose3::IDENTITY, 0.0).unwrap();
-    let camera_from_world = cam.mount.robot_from_camera().inverse();
-    let gray_of = |x: f64, y: f64| {
-        let [u, v] = cam
-            .project(camera_from_world.transform_point([x, y, 0.0]))
-            .unwrap();
-        gray_at(&f, u, v)
-    };
+    let gray_of = |x: f64, y: f64| ground_gray(&cam, &f, x, y);
     let lit = 255.0 * srgb_encode(0.8 * (0.2 + 0.8 * 45f64.to_radians().sin()));
     let shadowed = 255.0 * srgb_encode(0.8 * 0.2);
     for (x, y) in [(-1.0, 0.0), (-1.5, 0.2), (-2.2, -0.3)] {
@@ -246,6 +254,66 @@ fn shadow_falls_where_the_box_blocks_the_sun_and_nowhere_else() {
             (g - lit).abs() < 3.0,
             "({x}, {y}) should be lit: {g}, model {lit:.1}"
         );
+    }
+}
+
+#[test]
+fn fill_light_lights_what_faces_it_and_casts_no_shadow() {
+    // A wall facing the camera, lit by ambient light and a fill from behind the camera
+    // (the seen side faces it) or from behind the wall (the seen side faces away).
+    let cam = exact_camera(80, 60, 60.0);
+    let (ambient, fill) = (0.2, 0.6);
+    let wall = |azimuth: f64| {
+        let extra =
+            format!("fill = {{ azimuth_deg = {azimuth}, elevation_deg = 30, intensity = {fill} }}");
+        let mut r = Renderer::new(&wall_scene(0.0, ambient, &extra), &cam).unwrap();
+        r.render(&Pose3::IDENTITY, 0.0).unwrap().mean_gray()
+    };
+    let facing = 255.0 * srgb_encode(0.5 * (ambient + fill * 30f64.to_radians().cos()));
+    let away = 255.0 * srgb_encode(0.5 * ambient);
+    let (lit, unlit) = (wall(180.0), wall(0.0));
+    assert!(
+        (lit - facing).abs() < 1.5,
+        "facing: {lit:.2}, model {facing:.2}"
+    );
+    assert!(
+        (unlit - away).abs() < 1.5,
+        "turned away: {unlit:.2}, model {away:.2}"
+    );
+
+    // Seen from 12 m up: the floor round a 2 m box is lit alike on every side, also
+    // where the box stands between the floor and the fill (a sun there would shade it).
+    let s = scene(&format!(
+        r#"
+        [lighting]
+        sun_intensity = 0
+        ambient_intensity = {ambient}
+        fill = {{ azimuth_deg = 0, elevation_deg = 45, intensity = {fill} }}
+        [[plane]]
+        center_m = [0, 0]
+        size_m = [60, 60]
+        material = {{ texture = "plain", tint = [0.8, 0.8, 0.8] }}
+        [[box]]
+        pose = {{ position_m = [0, 0, 0] }}
+        size_m = [1, 1, 2]
+        material = {{ texture = "plain", tint = [0.3, 0.3, 0.3] }}
+        "#
+    ));
+    let cam = overhead_camera();
+    let f = Renderer::new(&s, &cam)
+        .unwrap()
+        .render(&Pose3::IDENTITY, 0.0)
+        .unwrap();
+    let floor = 255.0 * srgb_encode(0.8 * (ambient + fill * 45f64.to_radians().sin()));
+    for (x, y) in [
+        (-1.0, 0.0),
+        (-1.5, 0.2),
+        (-2.2, -0.3),
+        (2.0, 0.0),
+        (0.0, 2.0),
+    ] {
+        let g = ground_gray(&cam, &f, x, y);
+        assert!((g - floor).abs() < 3.0, "({x}, {y}): {g}, model {floor:.1}");
     }
 }
 

@@ -21,6 +21,7 @@ pub(super) struct Globals {
     view_proj: [[f32; 4]; 4],
     light_view_proj: [[f32; 4]; 4],
     sun: [f32; 4],
+    fill: [f32; 4],
     light: [f32; 4],
     cloud: [f32; 4],
     cloud_offset: [f32; 4],
@@ -263,6 +264,10 @@ impl Renderer {
                 sun[2] as f32,
                 light.sun_intensity as f32,
             ],
+            fill: self.lighting.fill.map_or([0.0; 4], |f| {
+                let d = f.direction();
+                [d[0] as f32, d[1] as f32, d[2] as f32, f.intensity as f32]
+            }),
             light: [
                 light.ambient_intensity as f32,
                 light.sky_intensity as f32,

@@ -1,11 +1,14 @@
 // World passes: sun shadow map (depth only), sky, and lit textured geometry.
-// Radiance model (linear): albedo * tint * (ambient + sun * max(n·l, 0) * shadow * cloud).
+// Radiance model (linear): albedo * tint * (ambient + fill * max(n·f, 0)
+//     + sun * max(n·l, 0) * shadow * cloud).
 
 struct Globals {
     view_proj: mat4x4<f32>,
     light_view_proj: mat4x4<f32>,
     // xyz: unit vector towards the sun; w: sun intensity.
     sun: vec4<f32>,
+    // xyz: unit vector towards the shadowless fill light (indoor lamps); w: intensity.
+    fill: vec4<f32>,
     // x: ambient intensity, y: sky intensity, z: simulated time (s, for leaves in the
     // wind), w: sub-frame weight.
     light: vec4<f32>,
@@ -118,7 +121,9 @@ fn fs_main(i: VsOut) -> @location(0) vec4<f32> {
     if lambert > 0.0 {
         direct = g.sun.w * lambert * sun_visibility(i.light, n) * cloud_transmission(i.ground);
     }
-    let radiance = albedo_rgb * (g.light.x + direct);
+    // Without a fill light its intensity is 0 and this adds exactly nothing.
+    let fill = g.fill.w * max(dot(n, g.fill.xyz), 0.0);
+    let radiance = albedo_rgb * (g.light.x + fill + direct);
     return vec4<f32>(radiance * g.light.w, 1.0);
 }
 
