@@ -687,16 +687,24 @@ fn wind_in_a_world_without_foliage_is_rejected() {
 }
 
 #[test]
-fn the_bare_corner_diagnostic_is_the_corridor_with_nothing_on_its_walls_at_the_corner() {
-    // Within 1.6 m of the corner (x > 16, y < 2.8): in corridor.toml a wall with
-    // posters faces the first leg; in the diagnostic every wall there is bare paint and
-    // nothing but the skirting hangs on it. Elsewhere the two are the same hallway.
+fn the_corridor_corner_is_bare_but_for_its_end_wall_and_the_diagnostic_barer() {
+    // Within 1.6 m of the corner (x > 16, y < 2.8) the corridor's side walls are bare
+    // paint and nothing but the skirting hangs on them; the end wall the first leg
+    // drives towards (x = 20.1) keeps the painted-wall texture's notices, and ceiling
+    // lamps (a fill light) light the hallway. The diagnostic has that end wall bare too
+    // and no lamps. Elsewhere the two are the same hallway.
     let (corridor, bare) = (world("corridor.toml"), world("corridor-bare-corner.toml"));
     assert_eq!(bare.planes, corridor.planes);
-    assert_eq!(bare.lighting, corridor.lighting);
+    assert!(corridor.lighting.fill.is_some());
+    let unlit = qualnav_scenes::Lighting {
+        fill: None,
+        ..corridor.lighting.clone()
+    };
+    assert_eq!(bare.lighting, unlit);
     let at_corner = |[x, y, _]: [f64; 3]| x > 16.0 && y < 2.8;
-    // The walls (upright, not turned) whose footprint reaches into that square.
-    let walls_at_corner = |s: &Scene| -> Vec<Option<TextureName>> {
+    // The walls (upright, not turned) whose footprint reaches into that square, and
+    // whether each is the end wall.
+    let walls_at_corner = |s: &Scene| -> Vec<(bool, Option<TextureName>)> {
         s.boxes
             .iter()
             .filter(|b| {
@@ -704,25 +712,36 @@ fn the_bare_corner_diagnostic_is_the_corridor_with_nothing_on_its_walls_at_the_c
                 assert_eq!(b.pose.yaw_deg, 0.0);
                 h > 2.0 && x + sx / 2.0 > 16.0 && y - sy / 2.0 < 2.8
             })
-            .map(|b| b.material.texture)
+            .map(|b| (b.pose.position_m[0] > 20.0, b.material.texture))
             .collect()
     };
-    assert!(walls_at_corner(&corridor).contains(&Some(TextureName::PaintedWall)));
-    let bare_walls = walls_at_corner(&bare);
-    assert!(bare_walls.len() >= 3, "{bare_walls:?}");
-    assert!(bare_walls.iter().all(|t| *t == Some(TextureName::Paint)));
-    let hung_at_corner = bare
-        .billboards
-        .iter()
-        .filter(|b| b.size_m[1] > 0.2 && at_corner(b.pose.position_m))
-        .count();
-    assert_eq!(hung_at_corner, 0);
+    for (s, end_wall) in [
+        (&corridor, Some(TextureName::PaintedWall)),
+        (&bare, Some(TextureName::Paint)),
+    ] {
+        let walls = walls_at_corner(s);
+        assert!(walls.len() >= 4, "{walls:?}");
+        for (is_end, texture) in walls {
+            let want = if is_end {
+                end_wall
+            } else {
+                Some(TextureName::Paint)
+            };
+            assert_eq!(texture, want, "{}", s.name);
+        }
+        let hung_at_corner = s
+            .billboards
+            .iter()
+            .filter(|b| b.size_m[1] > 0.2 && at_corner(b.pose.position_m))
+            .count();
+        assert_eq!(hung_at_corner, 0, "{}", s.name);
+    }
     let doors = |s: &Scene| {
         s.billboards
             .iter()
             .filter(|b| b.material.texture == Some(TextureName::Planks))
-            .count()
+            .map(|b| b.pose.position_m)
+            .collect::<Vec<_>>()
     };
-    // The side arm's three doors, as along the first leg.
-    assert_eq!(doors(&bare), doors(&corridor) + 3);
+    assert_eq!(doors(&bare), doors(&corridor));
 }
