@@ -1,5 +1,6 @@
 //! The world's sky, light and weather: sky colours, sun and ambient light with their
-//! schedule over time (dusk), cloud shadows, and wind in the leaves. Part of the scene
+//! schedule over time (dusk), cloud shadows, indoor lamps (a fill light), and wind in the
+//! leaves. Part of the scene
 //! data model (`model`), re-exported at the crate root.
 
 use serde::Deserialize;
@@ -135,7 +136,8 @@ fn default_wind_period() -> f64 {
     1.0
 }
 
-/// Lighting: base values, an optional schedule over time, optional clouds.
+/// Lighting: base values, an optional schedule over time, optional clouds, an optional
+/// fill light.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Lighting {

@@ -279,15 +279,20 @@ fn fill_light_is_read_and_its_bad_values_are_rejected() {
         assert_eq!(e.line(), Some(line_with(&text, "fill = ")), "{e}");
     }
     // A missing or misspelt key is refused by name, not defaulted.
-    for fill in [
-        "azimuth_deg = 0, elevation_deg = 30",
-        "azimuth_deg = 0, elevation_deg = 30, intensity = 0.3, colour = 1",
+    for (fill, says) in [
+        (
+            "azimuth_deg = 0, elevation_deg = 30",
+            "missing field `intensity`",
+        ),
+        (
+            "azimuth_deg = 0, elevation_deg = 30, intensity = 0.3, colour = 1",
+            "unknown field `colour`",
+        ),
     ] {
-        let e = err(&with(fill));
-        assert!(
-            e.to_string().contains("intensity") || e.to_string().contains("colour"),
-            "{e}"
-        );
+        let text = with(fill);
+        let e = err(&text);
+        assert!(e.to_string().contains(says), "{e}");
+        assert_eq!(e.line(), Some(line_with(&text, "fill = ")), "{e}");
     }
 }
 
