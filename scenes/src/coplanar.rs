@@ -1,12 +1,14 @@
 //! Surfaces that lie in one plane: a billboard in a box's face or in another billboard,
-//! and a box's face flush with another box's facing the same way (books flush with their
-//! shelf, walls overlapping at a corner, paving slabs overlapping at one height). The
+//! a box's face flush with another box's facing the same way (books flush with their
+//! shelf, walls overlapping at a corner, paving slabs overlapping at one height), and a
+//! box's top or a ground plane at the height of a ground plane it overlaps (a slab or a
+//! rug laid flush with the floor, two ground patches at one height). The
 //! depth test cannot order two surfaces at the same depth, so which one
 //! shows changes from pixel to pixel, from pose to pose and between GL and Vulkan
 //! (z-fighting): stripes that the tracker takes for texture and that no real wall has.
 //! A world hangs a poster a centimetre off its wall and lets walls meet end to side.
 
-use crate::{Billboard, BoxObject};
+use crate::{Billboard, BoxObject, Plane};
 
 /// Two rectangles closer than this to one plane count as lying in it. A centimetre
 /// apart (the worlds' posters) is far above the depth buffer's resolution at indoor and
@@ -98,17 +100,26 @@ fn footprint(b: &BoxObject) -> [[f64; 2]; 4] {
         .map(|[u, v]| [x + ax[0] * u + ay[0] * v, y + ax[1] * u + ay[1] * v])
 }
 
-/// Whether two boxes' tops lie at one height and overlap there by more than
-/// [`MIN_GAP_M`] (two convex footprints overlap unless one of their edges' normals
-/// separates them).
-fn tops_coincide(a: &BoxObject, b: &BoxObject) -> bool {
-    let top = |b: &BoxObject| b.pose.position_m[2] + b.size_m[2];
-    if (top(a) - top(b)).abs() >= MIN_GAP_M {
-        return false;
-    }
-    let (pa, pb) = (footprint(a), footprint(b));
-    let axes = [box_axes(a), box_axes(b)];
-    axes.iter().flatten().all(|axis| {
+/// The corners of a ground plane's rectangle (its sides run along world x and y).
+fn plane_corners(p: &Plane) -> [[f64; 2]; 4] {
+    let [x, y] = p.center_m;
+    let [hx, hy] = [p.size_m[0] / 2.0, p.size_m[1] / 2.0];
+    [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]].map(|[u, v]| [x + u, y + v])
+}
+
+/// A ground plane's sides' directions: world x and y.
+const WORLD_AXES: [[f64; 2]; 2] = [[1.0, 0.0], [0.0, 1.0]];
+
+/// Whether two convex quadrilaterals on the ground, with their sides along `axes_a` and
+/// `axes_b`, overlap by more than [`MIN_GAP_M`] (they do unless one of their sides'
+/// normals separates them).
+fn footprints_overlap(
+    a: &[[f64; 2]; 4],
+    axes_a: [[f64; 2]; 2],
+    b: &[[f64; 2]; 4],
+    axes_b: [[f64; 2]; 2],
+) -> bool {
+    [axes_a, axes_b].iter().flatten().all(|axis| {
         let span = |p: &[[f64; 2]; 4]| {
             let d = p.map(|q| q[0] * axis[0] + q[1] * axis[1]);
             (
@@ -116,9 +127,21 @@ fn tops_coincide(a: &BoxObject, b: &BoxObject) -> bool {
                 d.iter().copied().fold(f64::NEG_INFINITY, f64::max),
             )
         };
-        let ((a0, a1), (b0, b1)) = (span(&pa), span(&pb));
+        let ((a0, a1), (b0, b1)) = (span(a), span(b));
         a1.min(b1) - a0.max(b0) > MIN_GAP_M
     })
+}
+
+/// The height of a box's top.
+fn top(b: &BoxObject) -> f64 {
+    b.pose.position_m[2] + b.size_m[2]
+}
+
+/// Whether two boxes' tops lie at one height and overlap there by more than
+/// [`MIN_GAP_M`].
+fn tops_coincide(a: &BoxObject, b: &BoxObject) -> bool {
+    (top(a) - top(b)).abs() < MIN_GAP_M
+        && footprints_overlap(&footprint(a), box_axes(a), &footprint(b), box_axes(b))
 }
 
 /// The first earlier box of `boxes` that box `i` shares a surface with: a side face in
@@ -143,6 +166,30 @@ pub fn box_in_a_plane(i: usize, boxes: &[BoxObject]) -> Option<usize> {
                 .any(|(g, m)| n[0] * m[0] + n[1] * m[1] > 0.5 && f.coincides(g))
         });
         sides || tops_coincide(me, other)
+    })
+}
+
+/// The first ground plane of `planes` that a box's top lies in (at its height, within
+/// [`MIN_GAP_M`], overlapping it). Both face up, so both show from above. (A box's
+/// bottom on a plane faces down and is never seen from above.)
+pub fn box_top_on_a_plane(b: &BoxObject, planes: &[Plane]) -> Option<usize> {
+    planes.iter().position(|p| {
+        (top(b) - p.z_m).abs() < MIN_GAP_M
+            && footprints_overlap(&footprint(b), box_axes(b), &plane_corners(p), WORLD_AXES)
+    })
+}
+
+/// The first earlier ground plane of `planes` that plane `i` overlaps at its height.
+pub fn plane_in_a_plane(i: usize, planes: &[Plane]) -> Option<usize> {
+    let me = &planes[i];
+    planes[..i].iter().position(|other| {
+        (other.z_m - me.z_m).abs() < MIN_GAP_M
+            && footprints_overlap(
+                &plane_corners(me),
+                WORLD_AXES,
+                &plane_corners(other),
+                WORLD_AXES,
+            )
     })
 }
 
@@ -330,5 +377,62 @@ mod tests {
             block(d, d, 0.0, [2.0, 2.0, 0.01]),
         ];
         assert_eq!(box_in_a_plane(1, &diagonal), None);
+    }
+
+    fn ground(center_m: [f64; 2], size_m: [f64; 2], z_m: f64) -> Plane {
+        Plane {
+            center_m,
+            size_m,
+            z_m,
+            material: material(),
+        }
+    }
+
+    #[test]
+    fn a_box_top_flush_with_a_ground_plane_it_overlaps_is_found() {
+        let floor = [ground([0.0, 0.0], [10.0, 10.0], 0.0)];
+        // A rug 1 mm thick sunk 1 mm into the floor: its top at the floor's height.
+        let sunk = BoxObject {
+            pose: Pose {
+                position_m: [2.0, 1.0, -0.001],
+                yaw_deg: 30.0,
+            },
+            ..block(0.0, 0.0, 0.0, [2.0, 1.0, 0.001])
+        };
+        assert_eq!(box_top_on_a_plane(&sunk, &floor), Some(0));
+        // Laid on the floor, a centimetre proud: its top is in front everywhere.
+        let laid = block(2.0, 1.0, 30.0, [2.0, 1.0, 0.01]);
+        assert_eq!(box_top_on_a_plane(&laid, &floor), None);
+        // Flush, but beyond the floor's edge (turned 45°, its corner 1 cm past the
+        // edge at x = 5): nothing to fight with.
+        let beyond = BoxObject {
+            pose: Pose {
+                position_m: [5.0 + 0.5 * 2f64.sqrt() + 0.01, 0.0, -0.5],
+                yaw_deg: 45.0,
+            },
+            ..block(0.0, 0.0, 0.0, [1.0, 1.0, 0.5])
+        };
+        assert_eq!(box_top_on_a_plane(&beyond, &floor), None);
+        let reaching_in = BoxObject {
+            pose: Pose {
+                position_m: [5.5, 0.0, -0.5],
+                yaw_deg: 45.0,
+            },
+            ..beyond
+        };
+        assert_eq!(box_top_on_a_plane(&reaching_in, &floor), Some(0));
+    }
+
+    #[test]
+    fn ground_planes_overlapping_at_one_height_are_found() {
+        let lot = ground([0.0, 0.0], [20.0, 10.0], 0.0);
+        let verge = |center_x: f64, z_m: f64| ground([center_x, 0.0], [6.0, 10.0], z_m);
+        assert_eq!(
+            plane_in_a_plane(1, &[lot.clone(), verge(12.0, 0.0)]),
+            Some(0)
+        );
+        // A kerb's step up, or edge to edge: no overlap at one height.
+        assert_eq!(plane_in_a_plane(1, &[lot.clone(), verge(12.0, 0.01)]), None);
+        assert_eq!(plane_in_a_plane(1, &[lot, verge(13.0, 0.0)]), None);
     }
 }

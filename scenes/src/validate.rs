@@ -218,6 +218,18 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         c.positive(&p.key("size_m"), &plane.size_m)?;
         c.finite(&p.key("z_m"), &[plane.z_m])?;
         c.material(scene, &p.key("material"), &plane.material)?;
+        if let Some(j) = crate::coplanar::plane_in_a_plane(i, &scene.planes) {
+            return Err(c.invalid(
+                &p.key("z_m"),
+                format!(
+                    "overlaps plane[{j}] at its height (closer than {} mm): the depth test \
+                     cannot tell which is in front, so their textures flicker through each \
+                     other (z-fighting); set one a centimetre higher, or let them meet edge \
+                     to edge",
+                    crate::coplanar::MIN_GAP_M * 1e3
+                ),
+            ));
+        }
     }
     for (i, ramp) in scene.ramps.iter().enumerate() {
         let p = root.key("ramp").index(i);
@@ -260,6 +272,18 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
                      faces, facing the same way and overlapping it): the depth test cannot \
                      tell which is in front, so their textures flicker through each other \
                      (z-fighting); set one a centimetre back, or make them one box",
+                    crate::coplanar::MIN_GAP_M * 1e3
+                ),
+            ));
+        }
+        if let Some(j) = crate::coplanar::box_top_on_a_plane(b, &scene.planes) {
+            return Err(c.invalid(
+                &p.key("pose"),
+                format!(
+                    "has its top at the height of plane[{j}] (closer than {} mm) where it \
+                     overlaps it: the depth test cannot tell which is in front, so their \
+                     textures flicker through each other (z-fighting); raise the box a \
+                     centimetre above the plane, or sink it below",
                     crate::coplanar::MIN_GAP_M * 1e3
                 ),
             ));

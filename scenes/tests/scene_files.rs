@@ -227,6 +227,52 @@ fn paving_slabs_overlapping_at_one_height_are_rejected() {
 }
 
 #[test]
+fn a_box_whose_top_is_flush_with_the_ground_is_rejected_and_one_raised_loads() {
+    // A rug on GOOD's ground (z = 0): sunk so that its top is at the ground's height,
+    // then laid on it, a centimetre thick.
+    let rug = |z: f64, h: f64| {
+        format!(
+            "{GOOD}\n[[box]]\npose = {{ position_m = [-4, 3, {z}], yaw_deg = 20 }}\n\
+             size_m = [2, 1.5, {h}]\nmaterial = {{ texture = \"noise\" }}\ncollide = false\n"
+        )
+    };
+    let text = rug(-0.005, 0.005);
+    assert_invalid(
+        &text,
+        "position_m = [-4, 3, -0.005]",
+        "box[1].pose",
+        "has its top at the height of plane[0]",
+    );
+    assert!(err(&text).to_string().contains("z-fighting"));
+    assert_eq!(
+        Scene::from_toml_str(&rug(0.0, 0.01)).unwrap().boxes.len(),
+        2
+    );
+}
+
+#[test]
+fn ground_planes_overlapping_at_one_height_are_rejected_and_a_kerb_step_loads() {
+    let patch = |z: &str| {
+        format!(
+            "{GOOD}\n[[plane]]\ncenter_m = [8, 0]\nsize_m = [10, 4]\nz_m = {z}\n\
+             material = {{ texture = \"grass\" }}\n"
+        )
+    };
+    let text = patch("0.0");
+    assert_invalid(
+        &text,
+        "z_m = 0.0",
+        "plane[1].z_m",
+        "overlaps plane[0] at its height",
+    );
+    assert!(err(&text).to_string().contains("z-fighting"));
+    assert_eq!(
+        Scene::from_toml_str(&patch("0.01")).unwrap().planes.len(),
+        2
+    );
+}
+
+#[test]
 fn out_of_range_light_is_rejected() {
     let text = GOOD.replace("sun_elevation_deg = 40", "sun_elevation_deg = 120");
     let e = err(&text);
