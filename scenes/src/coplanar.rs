@@ -8,7 +8,7 @@
 //! (z-fighting): stripes that the tracker takes for texture and that no real wall has.
 //! A world hangs a poster a centimetre off its wall and lets walls meet end to side.
 
-use crate::{Billboard, BoxObject, Plane};
+use crate::{Billboard, BoxObject, Heightfield, Plane};
 
 /// Two rectangles closer than this to one plane count as lying in it. A centimetre
 /// apart (the worlds' posters) is far above the depth buffer's resolution at indoor and
@@ -191,6 +191,37 @@ pub fn plane_in_a_plane(i: usize, planes: &[Plane]) -> Option<usize> {
                 WORLD_AXES,
             )
     })
+}
+
+/// The first cell of a heightfield (row, column: its low-y, low-x corner sample) that
+/// lies flat at the height of a ground plane it overlaps (all four corners within
+/// [`MIN_GAP_M`] of it), and that plane: terrain laid over a ground plane at one level.
+pub fn heightfield_cell_on_a_plane(
+    hf: &Heightfield,
+    planes: &[Plane],
+) -> Option<(usize, usize, usize)> {
+    // Rectangular (the loader checks that first).
+    let h = &hf.heights_m;
+    let cols = h.first().map_or(0, Vec::len);
+    for (j, p) in planes.iter().enumerate() {
+        let plane = plane_corners(p);
+        for r in 0..h.len().saturating_sub(1) {
+            for c in 0..cols.saturating_sub(1) {
+                let corners = [h[r][c], h[r][c + 1], h[r + 1][c], h[r + 1][c + 1]];
+                if corners.iter().any(|z| (z - p.z_m).abs() >= MIN_GAP_M) {
+                    continue;
+                }
+                let [x0, y0] = [0, 1].map(|k| hf.origin_m[k]);
+                let (x, y) = (x0 + c as f64 * hf.cell_m, y0 + r as f64 * hf.cell_m);
+                let d = hf.cell_m;
+                let cell = [[x, y], [x + d, y], [x + d, y + d], [x, y + d]];
+                if footprints_overlap(&cell, WORLD_AXES, &plane, WORLD_AXES) {
+                    return Some((r, c, j));
+                }
+            }
+        }
+    }
+    None
 }
 
 /// What a billboard lies in the plane of.
@@ -434,5 +465,36 @@ mod tests {
         // A kerb's step up, or edge to edge: no overlap at one height.
         assert_eq!(plane_in_a_plane(1, &[lot.clone(), verge(12.0, 0.01)]), None);
         assert_eq!(plane_in_a_plane(1, &[lot, verge(13.0, 0.0)]), None);
+    }
+
+    #[test]
+    fn a_heightfield_cell_flat_at_a_ground_plane_it_overlaps_is_found() {
+        let floor = [ground([0.0, 0.0], [10.0, 10.0], 0.0)];
+        // 3 × 3 samples 1 m apart from (2, 2): the cell at row 1, column 0 is flat at the
+        // floor's height (within 1 mm), the others rise.
+        let terrain = |heights_m: Vec<Vec<f64>>| Heightfield {
+            origin_m: [2.0, 2.0],
+            cell_m: 1.0,
+            heights_m,
+            material: material(),
+        };
+        let flat = terrain(vec![
+            vec![0.3, 0.2, 0.1],
+            vec![0.001, 0.0, 0.1],
+            vec![0.0, -0.001, 0.2],
+        ]);
+        assert_eq!(heightfield_cell_on_a_plane(&flat, &floor), Some((1, 0, 0)));
+        // The same cell a centimetre up, or the terrain beyond the floor: no fight.
+        let raised = terrain(vec![
+            vec![0.3, 0.2, 0.1],
+            vec![0.01, 0.01, 0.1],
+            vec![0.01, 0.01, 0.2],
+        ]);
+        assert_eq!(heightfield_cell_on_a_plane(&raised, &floor), None);
+        let beyond = Heightfield {
+            origin_m: [5.0, 2.0],
+            ..flat
+        };
+        assert_eq!(heightfield_cell_on_a_plane(&beyond, &floor), None);
     }
 }

@@ -258,6 +258,19 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
             c.finite(&hp.index(r), row)?;
         }
         c.material(scene, &p.key("material"), &hf.material)?;
+        if let Some((r, col, j)) = crate::coplanar::heightfield_cell_on_a_plane(hf, &scene.planes) {
+            return Err(c.invalid(
+                &hp.index(r),
+                format!(
+                    "the cell from column {col} of this row to the next row lies flat at the \
+                     height of plane[{j}] (closer than {} mm) where it overlaps it: the depth \
+                     test cannot tell which is in front, so their textures flicker through \
+                     each other (z-fighting); lift the terrain a centimetre above the plane, \
+                     or sink the plane below it",
+                    crate::coplanar::MIN_GAP_M * 1e3
+                ),
+            ));
+        }
     }
     for (i, b) in scene.boxes.iter().enumerate() {
         let p = root.key("box").index(i);

@@ -273,6 +273,29 @@ fn ground_planes_overlapping_at_one_height_are_rejected_and_a_kerb_step_loads() 
 }
 
 #[test]
+fn terrain_flat_at_the_grounds_height_is_rejected_and_terrain_rising_from_it_loads() {
+    // A heightfield over GOOD's ground (z = 0) whose second row starts a cell that lies
+    // flat on the ground; then one whose cell rises 2 cm at one corner.
+    let terrain = |second_row: &str| {
+        format!(
+            "{GOOD}\n[[heightfield]]\norigin_m = [-8, -8]\ncell_m = 1\nheights_m = [\n  \
+             [0.2, 0.1, 0.3],\n  {second_row},\n  [0.0, 0.001, 0.2],\n]\n\
+             material = {{ texture = \"grass\" }}\n"
+        )
+    };
+    let text = terrain("[0.0, 0.0, 0.1]");
+    assert_invalid(
+        &text,
+        "[0.0, 0.0, 0.1]",
+        "heightfield[0].heights_m[1]",
+        "column 0 of this row to the next row lies flat at the height of plane[0]",
+    );
+    assert!(err(&text).to_string().contains("z-fighting"));
+    let rising = terrain("[0.0, 0.02, 0.1]");
+    assert_eq!(Scene::from_toml_str(&rising).unwrap().heightfields.len(), 1);
+}
+
+#[test]
 fn out_of_range_light_is_rejected() {
     let text = GOOD.replace("sun_elevation_deg = 40", "sun_elevation_deg = 120");
     let e = err(&text);
