@@ -221,12 +221,9 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         if let Some(j) = crate::coplanar::plane_in_a_plane(i, &scene.planes) {
             return Err(c.invalid(
                 &p.key("z_m"),
-                format!(
-                    "overlaps plane[{j}] at its height (closer than {} mm): the depth test \
-                     cannot tell which is in front, so their textures flicker through each \
-                     other (z-fighting); set one a centimetre higher, or let them meet edge \
-                     to edge",
-                    crate::coplanar::MIN_GAP_M * 1e3
+                z_fighting(
+                    &format!("overlaps plane[{j}] at its height (closer than {GAP_MM} mm)"),
+                    "set one a centimetre higher, or let them meet edge to edge",
                 ),
             ));
         }
@@ -261,13 +258,12 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         if let Some((r, col, j)) = crate::coplanar::heightfield_cell_on_a_plane(hf, &scene.planes) {
             return Err(c.invalid(
                 &hp.index(r),
-                format!(
-                    "the cell from column {col} of this row to the next row lies flat at the \
-                     height of plane[{j}] (closer than {} mm) where it overlaps it: the depth \
-                     test cannot tell which is in front, so their textures flicker through \
-                     each other (z-fighting); lift the terrain a centimetre above the plane, \
-                     or sink the plane below it",
-                    crate::coplanar::MIN_GAP_M * 1e3
+                z_fighting(
+                    &format!(
+                        "the cell from column {col} of this row to the next row lies flat at \
+                         the height of plane[{j}] (closer than {GAP_MM} mm) where it overlaps it"
+                    ),
+                    "lift the terrain a centimetre above the plane, or sink the plane below it",
                 ),
             ));
         }
@@ -280,24 +276,24 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         if let Some(j) = crate::coplanar::box_in_a_plane(i, &scene.boxes) {
             return Err(c.invalid(
                 &p.key("pose"),
-                format!(
-                    "shares a surface with box[{j}] (a face closer than {} mm to one of its \
-                     faces, facing the same way and overlapping it): the depth test cannot \
-                     tell which is in front, so their textures flicker through each other \
-                     (z-fighting); set one a centimetre back, or make them one box",
-                    crate::coplanar::MIN_GAP_M * 1e3
+                z_fighting(
+                    &format!(
+                        "shares a surface with box[{j}] (a face closer than {GAP_MM} mm to one \
+                         of its faces, facing the same way and overlapping it)"
+                    ),
+                    "set one a centimetre back, or make them one box",
                 ),
             ));
         }
         if let Some(j) = crate::coplanar::box_top_on_a_plane(b, &scene.planes) {
             return Err(c.invalid(
                 &p.key("pose"),
-                format!(
-                    "has its top at the height of plane[{j}] (closer than {} mm) where it \
-                     overlaps it: the depth test cannot tell which is in front, so their \
-                     textures flicker through each other (z-fighting); raise the box a \
-                     centimetre above the plane, or sink it below",
-                    crate::coplanar::MIN_GAP_M * 1e3
+                z_fighting(
+                    &format!(
+                        "has its top at the height of plane[{j}] (closer than {GAP_MM} mm) \
+                         where it overlaps it"
+                    ),
+                    "raise the box a centimetre above the plane, or sink it below",
                 ),
             ));
         }
@@ -319,11 +315,11 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         {
             return Err(c.invalid(
                 &p.key("pose"),
-                format!(
-                    "lies in {other} (closer than {} mm to its plane, overlapping it): \
-                     the depth test cannot tell which is in front, so they flicker through each \
-                     other (z-fighting); move it a centimetre off, as a poster hangs off its wall",
-                    crate::coplanar::MIN_GAP_M * 1e3
+                z_fighting(
+                    &format!(
+                        "lies in {other} (closer than {GAP_MM} mm to its plane, overlapping it)"
+                    ),
+                    "move it a centimetre off, as a poster hangs off its wall",
                 ),
             ));
         }
@@ -415,4 +411,16 @@ pub(crate) fn validate(scene: &Scene, text: &str, file: &Path) -> Result<(), Sce
         ));
     }
     Ok(())
+}
+
+/// [`crate::coplanar::MIN_GAP_M`] in millimetres, for the messages.
+const GAP_MM: f64 = crate::coplanar::MIN_GAP_M * 1e3;
+
+/// The message for two surfaces the depth test cannot order: `what` says which and
+/// where, `fix` what to do about it.
+fn z_fighting(what: &str, fix: &str) -> String {
+    format!(
+        "{what}: the depth test cannot tell which is in front, so their textures flicker \
+         through each other (z-fighting); {fix}"
+    )
 }
