@@ -91,24 +91,30 @@ fn box_faces(b: &BoxObject) -> [(Upright, [f64; 2]); 4] {
     ]
 }
 
-/// The corners of a box's footprint on the ground.
-fn footprint(b: &BoxObject) -> [[f64; 2]; 4] {
-    let [x, y, _] = b.pose.position_m;
-    let [hx, hy] = [b.size_m[0] / 2.0, b.size_m[1] / 2.0];
-    let [ax, ay] = box_axes(b);
+/// The corners of a rectangle on the ground: centre `[x, y]`, half sides `[hx, hy]`
+/// along the unit `axes`.
+fn rectangle([x, y]: [f64; 2], [hx, hy]: [f64; 2], [ax, ay]: [[f64; 2]; 2]) -> [[f64; 2]; 4] {
     [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]
         .map(|[u, v]| [x + ax[0] * u + ay[0] * v, y + ax[1] * u + ay[1] * v])
 }
 
-/// The corners of a ground plane's rectangle (its sides run along world x and y).
-fn plane_corners(p: &Plane) -> [[f64; 2]; 4] {
-    let [x, y] = p.center_m;
-    let [hx, hy] = [p.size_m[0] / 2.0, p.size_m[1] / 2.0];
-    [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]].map(|[u, v]| [x + u, y + v])
+/// The corners of a box's footprint on the ground.
+fn footprint(b: &BoxObject) -> [[f64; 2]; 4] {
+    let [x, y, _] = b.pose.position_m;
+    rectangle([x, y], [b.size_m[0] / 2.0, b.size_m[1] / 2.0], box_axes(b))
 }
 
 /// A ground plane's sides' directions: world x and y.
 const WORLD_AXES: [[f64; 2]; 2] = [[1.0, 0.0], [0.0, 1.0]];
+
+/// The corners of a ground plane's rectangle (its sides run along world x and y).
+fn plane_corners(p: &Plane) -> [[f64; 2]; 4] {
+    rectangle(
+        p.center_m,
+        [p.size_m[0] / 2.0, p.size_m[1] / 2.0],
+        WORLD_AXES,
+    )
+}
 
 /// Whether two convex quadrilaterals on the ground, with their sides along `axes_a` and
 /// `axes_b`, overlap by more than [`MIN_GAP_M`] (they do unless one of their sides'

@@ -1,7 +1,6 @@
 //! The world's sky, light and weather: sky colours, sun and ambient light with their
 //! schedule over time (dusk), cloud shadows, indoor lamps (a fill light), and wind in the
-//! leaves. Part of the scene
-//! data model (`model`), re-exported at the crate root.
+//! leaves. Part of the scene data model (`model`), re-exported at the crate root.
 
 use serde::Deserialize;
 

@@ -323,29 +323,24 @@ fn fill_light_is_read_and_its_bad_values_are_rejected() {
     assert_eq!(fill.intensity, 0.3);
     assert_eq!(Scene::from_toml_str(GOOD).unwrap().lighting.fill, None);
 
-    for (fill, field) in [
+    for (fill, field, says) in [
         (
             "azimuth_deg = 0, elevation_deg = -10, intensity = 0.3",
-            "elevation_deg",
+            "lighting.fill.elevation_deg",
+            "must be in 0..=90, got -10",
         ),
         (
             "azimuth_deg = 0, elevation_deg = 30, intensity = -1",
-            "intensity",
+            "lighting.fill.intensity",
+            "must be in 0..=100, got -1",
         ),
         (
             "azimuth_deg = 0, elevation_deg = 30, intensity = 1e9",
-            "intensity",
+            "lighting.fill.intensity",
+            "must be in 0..=100, got 1000000000",
         ),
     ] {
-        let text = with(fill);
-        let e = err(&text);
-        assert!(matches!(e, SceneError::Invalid { .. }), "{e}");
-        assert_eq!(
-            e.field(),
-            Some(format!("lighting.fill.{field}").as_str()),
-            "{e}"
-        );
-        assert_eq!(e.line(), Some(line_with(&text, "fill = ")), "{e}");
+        assert_invalid(&with(fill), "fill = ", field, says);
     }
     // A missing or misspelt key is refused by name, not defaulted.
     for (fill, says) in [
